@@ -13,6 +13,10 @@ true contact frames (RMSE of the normal and along-table force, % body weight):
   flight-constrained CoM fitted with known flight acceleration and jerk penalty (com_smoother), smoothing by
                      REML or GCV; physics 'free' (axes separately) or 'table' (friction mu N along, no lateral
                      force in contact, joint 3-axis GLS); contact from the kinematics or the true release frame
+  jerk prior         the pipeline's default: table physics, lambda = noise variance / TAKEOFF_JERK_SD^2 with a 3x
+                     looser penalty in the 50 ms before release (RELEASE_JERK)
+
+For several jumps and noise draws: ``takeoff validate --jumps 6 --seed S --out DIR`` then ``--jump A01_Jk``.
 """
 from __future__ import annotations
 
@@ -48,10 +52,11 @@ def main(argv=None) -> int:
     from takeoff.dynamics.com_filter import com_consistent_kinematics, com_trajectory
     from takeoff.dynamics.com_smoother import (flight_acceleration, smooth_com_with_flight,
                                               triangulation_covariance)
-    from takeoff.kinematics import derivatives, inverse_kinematics, optimal_cutoff, point_weights
+    from takeoff.kinematics import derivatives, optimal_cutoff, point_weights
     from takeoff.outputs import load_result
     from takeoff.pipeline.aero_stage import aerodynamic_loads
-    from takeoff.pipeline.process import athlete_model
+    from takeoff.pipeline.process import (FILLED_POINT_WEIGHT, IN_RUN_ACCELERATION_SD, RELEASE_JERK,
+                                          TAKEOFF_JERK_SD, athlete_fit)
     from takeoff.pipeline.session import load_session
 
     r = load_result(res_file)
@@ -59,11 +64,12 @@ def main(argv=None) -> int:
     session = load_session(d / "session")
     hill = session.hill
     fr = np.round(r.time * r.fps).astype(int)
-    model = athlete_model(r.athlete.height_m, r.athlete.mass_kg, r.points_3d, r.keypoint_names, "halpe26")
     conf = np.nanmean(np.stack([k[:, :, 2] for k in r.keypoints_2d.values()]), axis=0)
     w = point_weights(r.reprojection_error, conf)
-    w[~np.isfinite(r.reprojection_error)] = 0.3
-    ik = inverse_kinematics(model, r.points_3d, list(r.keypoint_names), w, skeleton="halpe26")
+    w[~np.isfinite(r.reprojection_error)] = FILLED_POINT_WEIGHT
+    fit = athlete_fit(r.athlete.height_m, r.athlete.mass_kg, r.points_3d, r.keypoint_names, w, r.fps,
+                      r.settings.get("skeleton", "halpe26"))
+    model, ik = fit.model, fit.per_frame      # per-frame IK: the CoM data of the pipeline's CoM fit
     t = r.time
     n = t.size
     bw = float(truth["mass"]) * 9.80665
@@ -96,7 +102,7 @@ def main(argv=None) -> int:
         return est
 
     cut = min(optimal_cutoff(ik.q, r.fps), 0.45 * r.fps / 2)
-    q, qd, qdd = derivatives(ik.q, t, cut)
+    q, qd, qdd = derivatives(fit.ik.q, t, cut)      # the pipeline: smoothed IK, filtered at the per-frame cutoff
     run(f"joint filter {cut:.1f} Hz", q, qd, qdd)
     for cc in (3.0, 4.0):
         q2, qd2, qdd2, _ = com_consistent_kinematics(model, ik.q, q, qd, qdd, t, cc)
@@ -112,14 +118,23 @@ def main(argv=None) -> int:
     for cname, contact in (("detected", detected), ("true release", given)):
         for physics, sm, scale in (("free", "reml", None), ("free", "gcv", None), ("table", "reml", None),
                                    ("table", "reml", geo)):
+            sd = IN_RUN_ACCELERATION_SD if physics == "table" else None
             q2, qd2, qdd2, info = smooth_com_with_flight(model, ik.q, q, qd, qdd, t, contact, acc, sm, physics,
-                                                         hill.friction, noise_scale=scale)
+                                                         hill.friction, noise_scale=scale, start_acceleration_sd=sd)
             f = info.fit
             lab = f"{physics}, {sm}{', geometric scale' if scale is not None else ''}, {cname}"
             run(f"  + flight CoM, {lab}", q2, qd2, qdd2, contact, f"  dof {np.round(f.dof, 1).tolist()}")
+    for cname, contact in (("detected", detected), ("true release", given)):
+        q2, qd2, qdd2, info = smooth_com_with_flight(model, ik.q, q, qd, qdd, t, contact, acc,
+                                                     ("jerk_sd", TAKEOFF_JERK_SD), "table", hill.friction,
+                                                     noise_scale=geo, start_acceleration_sd=IN_RUN_ACCELERATION_SD,
+                                                     release_jerk=RELEASE_JERK)
+        run(f"  + flight CoM, table, jerk prior (default), {cname}", q2, qd2, qdd2, contact,
+            f"  dof {float(info.fit.dof):.1f}")
     for lam in (3e-6, 1e-5, 3e-5):       # sensitivity to the smoothing weight (read off the truth: not a setting)
         q2, qd2, qdd2, info = smooth_com_with_flight(model, ik.q, q, qd, qdd, t, detected, acc, lam, "table",
-                                                     hill.friction, noise_scale=geo)
+                                                     hill.friction, noise_scale=geo,
+                                                     start_acceleration_sd=IN_RUN_ACCELERATION_SD)
         run(f"  + flight CoM, table, fixed lambda {lam:.0e} (sensitivity)", q2, qd2, qdd2, detected,
             f"  dof {float(info.fit.dof):.1f}")
     print(f"release frame (last contact): detected {rel_det}, true {rel_true}")

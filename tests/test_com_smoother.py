@@ -237,3 +237,28 @@ def test_in_run_prior_steadies_the_clip_start():
         all_prior.append(np.sqrt(np.mean((fp.acceleration[on, 1] - ay[on]) ** 2)))
     assert np.mean(start_prior) < 0.5 * np.mean(start_free)
     assert np.mean(all_prior) <= 1.05 * np.mean(all_free)
+
+
+def test_jerk_prior_and_release_window_beat_reml_on_a_noisy_push():
+    """The pipeline's smoothing: a jerk prior (TAKEOFF_JERK_SD) with a looser window before release gives a
+    smaller normal-acceleration error than REML over repeated noise draws (REML undersmooths a push whose
+    force falls fastest at the end); the prior's lambda follows the noise level (no fixed lambda)."""
+    from takeoff.pipeline.process import RELEASE_JERK, TAKEOFF_JERK_SD
+
+    rng = np.random.default_rng(5)
+    err_reml, err_prior, lams = [], [], []
+    for k in range(8):
+        t, c, y, ay, ax, known, on = _table_signal(rng)
+        fr = fit_com_table(t, y, on, known, mu=0.018, start_acceleration_sd=2.0)
+        fp = fit_com_table(t, y, on, known, mu=0.018, start_acceleration_sd=2.0,
+                           smoothing=("jerk_sd", TAKEOFF_JERK_SD), release_jerk=RELEASE_JERK)
+        err_reml.append(np.sqrt(np.mean((fr.acceleration[on, 1] - ay[on]) ** 2)))
+        err_prior.append(np.sqrt(np.mean((fp.acceleration[on, 1] - ay[on]) ** 2)))
+    assert np.mean(err_prior) < np.mean(err_reml)
+    t, c, y, ay, ax, known, on = _table_signal(np.random.default_rng(1))
+    quiet = c + 0.1 * (y - c)                             # same motion, a tenth of the noise
+    f1 = fit_com_table(t, y, on, known, smoothing=("jerk_sd", 8.0))
+    f2 = fit_com_table(t, quiet, on, known, smoothing=("jerk_sd", 8.0))
+    assert float(f2.lam) < 0.1 * float(f1.lam)            # lambda = noise variance / jerk_sd^2
+    with pytest.raises(InputError, match="jerk_sd"):
+        fit_com_table(t, y, on, known, smoothing=("jerk_sd", -1.0))

@@ -22,11 +22,11 @@ def validation(tmp_path_factory):
 
 
 def test_validation_errors_stay_at_their_measured_level(validation):
-    """Regression guard at the figures measured on 2026-12-13 (GRF 27.3 % BW, joint angles 3.21 deg): the
-    issue's targets (10 % BW, 3 deg) are not reached yet; see the issue notes."""
+    """The issue's GRF target (<= 10 % BW RMS, 2 cameras, 2 px; measured 6.9 %) and a regression guard on the
+    joint angles, measured 3.24 deg against a 3 deg target that is not reached yet (see the issue notes)."""
     (key, e), = validation["jumps"].items()
     assert "error" not in e, e
-    assert e["grf_pct_bw"] <= 32.0, e
+    assert e["grf_pct_bw"] <= 10.0, e
     assert e["joint_angles_deg"] <= 3.5, e
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0

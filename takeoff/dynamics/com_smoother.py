@@ -115,7 +115,7 @@ def _check(time, y, flight, known_acc):
 class _Design:
     """The linear model of one axis: c = X theta_free + offset (flight accelerations known)."""
 
-    def __init__(self, t, y, flight, ka, weights=None, order=1, continuous_release=False):
+    def __init__(self, t, y, flight, ka, weights=None, order=1, continuous_release=False, release_jerk=None):
         n = t.size
         Cm, Vm = integration_matrices(t)
         free = np.concatenate([[True, True], ~flight])
@@ -152,7 +152,20 @@ class _Design:
             rows.append(r)
             b.append(bk)
         D = np.array(rows) if rows else np.zeros((0, cols.size))
-        self.D, self.b = D, np.array(b)
+        b = np.array(b)
+        if release_jerk is not None and rows:
+            # before a release (contact -> flight) the force falls fastest: allow `factor` times the jerk there
+            window, factor = release_jerk
+            rel_t = t[np.flatnonzero(~flight[:-1] & flight[1:])]
+            t_row = np.array([t[k] for k in range(n - m + 1) if not flight[k:k + m].all()
+                              and not (flight[k:k + m].any() and (not continuous_release
+                                                                   or np.any(flight[k:k + m][:-1] & ~flight[k:k + m][1:])))])
+            near = np.zeros(len(rows), bool)
+            for tr in rel_t:
+                near |= (t_row >= tr - window - 1e-9) & (t_row <= tr + 1e-9)
+            D[near] /= factor
+            b[near] /= factor
+        self.D, self.b = D, b
         self.P = D.T @ D
         self.Db = D.T @ self.b
         self.XtWX = self.X.T @ (self.w[:, None] * self.X)
@@ -294,7 +307,7 @@ def flight_acceleration(mass: float, gravity, external_force=None, n: int | None
 
 def smooth_com_with_flight(model, q_raw, q, qd, qdd, time, contact, known_acceleration, smoothing="reml",
                            physics: str = "free", mu: float = 0.018, noise_covariance=None, noise_scale=None,
-                           start_acceleration_sd: float | None = None):
+                           start_acceleration_sd: float | None = None, release_jerk=None):
     """Kinematics whose CoM follows the physically constrained fit of the raw CoM.
 
     model: takeoff Model; q_raw (n, nq): unfiltered IK coordinates (their CoM is the data); q, qd, qdd (n, nq):
@@ -324,7 +337,8 @@ def smooth_com_with_flight(model, q_raw, q, qd, qdd, time, contact, known_accele
         fit = fit_com(time, c_raw, ~c, known_acceleration, smoothing)
     elif physics == "table":
         fit = fit_com_table(time, c_raw, c, known_acceleration, mu, noise_covariance, smoothing,
-                            noise_scale=noise_scale, start_acceleration_sd=start_acceleration_sd)
+                            noise_scale=noise_scale, start_acceleration_sd=start_acceleration_sd,
+                            release_jerk=release_jerk)
     else:
         raise InputError(f"physics must be 'free' or 'table', got {physics!r}")
     q, qd, qdd = (np.array(x, dtype=float, copy=True) for x in (q, qd, qdd))
@@ -368,7 +382,7 @@ def triangulation_covariance(cameras, points) -> np.ndarray:
 def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_covariance=None, smoothing="reml",
                   continuous_release=True, ar1: bool = False,
                   robust: bool = False, noise_scale=None,
-                  iterations: int = 4, start_acceleration_sd: float | None = None):
+                  iterations: int = 4, start_acceleration_sd: float | None = None, release_jerk=None):
     """Joint 3-axis CoM fit for a take-off from a table (table frame: X along, Y normal, Z lateral).
 
     In contact the table pushes with a normal force N and friction mu N against X, no lateral force (the
@@ -403,7 +417,7 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
         raise InputError("known_acceleration has non-finite values")
     flight = ~on
     # Y: the single-axis design (free a_y in contact); X, Z: affine in the free a_y
-    dy = _Design(t, c_raw[:, 1], flight, known[:, 1], None, 1, continuous_release)
+    dy = _Design(t, c_raw[:, 1], flight, known[:, 1], None, 1, continuous_release, release_jerk)
     Cm = dy.Cm
     py = dy.X.shape[1] - 2                                   # free a_y columns
     free_rows = np.flatnonzero(on)
@@ -434,6 +448,12 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     if scale_S is not None and scale_S.shape != (n, 3, 3):
         raise InputError(f"noise_covariance has shape {scale_S.shape}, expected ({n}, 3, 3)")
     S = np.tile(np.eye(3), (n, 1, 1)) if scale_S is None else scale_S
+    if smoothing == "cp":
+        # known noise: per-axis variance from the 4th differences of the raw CoM (white noise: var = 70 s^2; the
+        # motion's own 4th difference at 100+ Hz is ~1e-3 of it), Mallows' Cp picks lambda
+        d4 = np.diff(np.where(ok[:, None], c_raw, np.nan), 4, axis=0)
+        s2 = np.nanmean(d4 ** 2, axis=0) / 70.0
+        S = np.tile(np.diag(s2), (n, 1, 1))
     # noise_scale (n,): relative noise variance per frame (e.g. the triangulation covariance's trace), the 3x3
     # shape still estimated from the residuals
     vs = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=float)
@@ -447,11 +467,13 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     X0, y0 = np.where(ok[:, None, None], X, 0.0), np.where(ok[:, None], y, 0.0)
     rho = np.zeros(3)
     frame_w = np.ones(n)
+    last_sigma2 = None
     for it in range(iterations):
         Winv = np.zeros((n, 3, 3))
         good = ok & np.isfinite(S).all(axis=(1, 2))
         Winv[good] = np.linalg.pinv(S[good])
-        Winv /= np.mean(np.trace(Winv[good], axis1=1, axis2=2)) / 3
+        w_norm = np.mean(np.trace(Winv[good], axis1=1, axis2=2)) / 3
+        Winv /= w_norm
         Winv *= frame_w[:, None, None]
         # AR(1) errors in time (IK errors of neighbouring frames are correlated): whiten rows k - rho (k-1)
         X, y = np.empty_like(X0), np.empty_like(y0)
@@ -483,11 +505,24 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
             if smoothing == "gcv":
                 dof = float(np.trace(np.linalg.solve(A, XtWX)))
                 return n_eff * rss / max(n_eff - dof, 1e-9) ** 2
+            if smoothing == "cp":
+                dof = float(np.trace(np.linalg.solve(A, XtWX)))
+                return rss + 2.0 * dof / w_norm
             pen = rss + lam * float(np.sum((Dfull @ th - dy.b) ** 2))
             return (n_eff - (p - rank)) * np.log(max(pen, 1e-300)) + np.linalg.slogdet(A)[1] - rank * np.log(lam)
 
-        if isinstance(smoothing, str):
-            if smoothing not in ("reml", "gcv"):
+        if isinstance(smoothing, tuple) and smoothing[0] == "jerk_sd":
+            # a prior on the roughness of the normal acceleration: jerk white noise of density jerk_sd^2
+            # (m^2/s^5), against the noise variance of the (normalised) residuals of the previous pass
+            if not float(smoothing[1]) > 0:
+                raise InputError(f"jerk_sd must be positive, got {smoothing[1]!r}")
+            if last_sigma2 is None:       # first pass: REML, for a first noise estimate
+                grid = np.linspace(*LOG_LAMBDA_RANGE, 33)
+                lam = scale * 10 ** grid[int(np.argmin([crit(g) for g in grid]))]
+            else:
+                lam = last_sigma2 / float(smoothing[1]) ** 2
+        elif isinstance(smoothing, str):
+            if smoothing not in ("reml", "gcv", "cp"):
                 raise InputError(f"smoothing must be 'reml', 'gcv' or a positive number, got {smoothing!r}")
             grid = np.linspace(*LOG_LAMBDA_RANGE, 33)
             i = int(np.argmin([crit(g) for g in grid]))
@@ -499,8 +534,9 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
                 raise InputError(f"smoothing must be 'reml', 'gcv' or a positive number, got {smoothing!r}")
             lam = scale * float(smoothing)
         th, _, rss, A = solve(lam)
+        last_sigma2 = rss / max(n_eff - float(np.trace(np.linalg.solve(A, XtWX))), 1.0)
         r = (y0 - np.einsum("nip,p->ni", X0, th))[ok]        # raw residuals
-        if scale_S is None:
+        if scale_S is None and smoothing != "cp":
             rs = r / np.sqrt(vs[ok])[:, None]
             S = np.tile(rs.T @ rs / max(r.shape[0] - 2, 1), (n, 1, 1)) * vs[:, None, None]
         if ar1:

@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("validate", help="run the chain on a synthetic take-off and print each stage's error")
     p.add_argument("--noise", type=float, default=2.0, help="keypoint pixel noise (SD, px)")
     p.add_argument("--cameras", type=int, default=2, help="number of synthetic cameras (2-4)")
-    p.add_argument("--jumps", type=int, default=1)
+    p.add_argument("--jumps", type=int, default=1, help="synthetic jumps (each its own motion and noise)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the noise and missing points")
     p.add_argument("--out", help="keep the synthetic session and results here")
     p.add_argument("--json", action="store_true", help="print the errors as JSON")
     p.set_defaults(func=run_validate)
@@ -60,7 +61,7 @@ def run_validate(args) -> int:
     from takeoff.pipeline.cache import to_jsonable
     from takeoff.pipeline.validate import validate
 
-    report = validate(args.noise, args.cameras, args.out, args.jumps)
+    report = validate(args.noise, args.cameras, args.out, args.jumps, seed=args.seed)
     if args.json:
         print(json.dumps(to_jsonable(report), indent=1))
         return 0

@@ -23,6 +23,9 @@ MAX_GAP_FRAMES = 12          # gaps up to 0.1 s at 120 fps are spline-filled
 DEFAULT_CUTOFF_HZ = 10.0     # when Winter's residual analysis cannot decide (very short clips)
 FILLED_POINT_WEIGHT = 0.3    # IK weight of a gap-filled keypoint (a measured one has up to 1)
 IN_RUN_ACCELERATION_SD = 2.0  # m/s^2: prior that the clip starts in the steady in-run (no normal CoM acceleration)
+TAKEOFF_JERK_SD = 8.0         # m/s^3/sqrt(s): prior roughness of the normal CoM acceleration on the table (a random
+                              # walk: 4.4 m/s^2 SD over a 0.3 s push), against REML, which undersmoothed
+RELEASE_JERK = (0.05, 3.0)    # s, factor: in the last 50 ms before release the force may change 3x faster
 
 
 @dataclass(frozen=True)
@@ -209,14 +212,15 @@ dorsiflexion), activations from 0.01."""
 
 def com_with_flight_physics(model, q_raw, q, qd, qdd, t, contact, table, loads, cameras, com_pos, mu):
     """Fit the CoM of the whole clip with the known physics (ballistic flight under gravity + aerodynamics;
-    on the table friction mu*N and no lateral force; smoothing weight by REML, noise scaled by the cameras'
-    triangulation geometry) and move the model's root to follow it (takeoff.dynamics.com_smoother)."""
+    on the table friction mu*N and no lateral force; smoothing by the jerk prior TAKEOFF_JERK_SD, looser in the
+    RELEASE_JERK window; noise scaled by the cameras' triangulation geometry) and move the model's root to follow it (takeoff.dynamics.com_smoother)."""
     from takeoff.dynamics.com_smoother import flight_acceleration, smooth_com_with_flight, triangulation_covariance
 
     acc = flight_acceleration(model.mass, table.gravity, loads.total_force())
     geo = np.trace(triangulation_covariance(list(cameras.values()), com_pos), axis1=1, axis2=2)
-    return smooth_com_with_flight(model, q_raw, q, qd, qdd, t, contact, acc, "reml", "table", mu, noise_scale=geo,
-                                  start_acceleration_sd=IN_RUN_ACCELERATION_SD)
+    return smooth_com_with_flight(model, q_raw, q, qd, qdd, t, contact, acc, ("jerk_sd", TAKEOFF_JERK_SD), "table", mu,
+                                  noise_scale=geo, start_acceleration_sd=IN_RUN_ACCELERATION_SD,
+                                  release_jerk=RELEASE_JERK)
 
 
 def _so(model, q, qd, tau, time):

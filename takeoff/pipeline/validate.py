@@ -101,7 +101,7 @@ def jump_errors(result, truth: dict) -> dict:
 
 
 def validate(noise_px: float = 2.0, n_cameras: int = 2, out: str | Path | None = None, jumps: int = 1,
-             quiet: bool = True) -> dict:
+             quiet: bool = True, seed: int = 0) -> dict:
     """Write a synthetic session (one athlete), process it, and return the errors of every stage per jump."""
     from takeoff.outputs import load_result
     from takeoff.pipeline.run import run_session
@@ -110,9 +110,9 @@ def validate(noise_px: float = 2.0, n_cameras: int = 2, out: str | Path | None =
 
     base = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="takeoff-validate-"))
     session = write_synthetic_session(base / "session", athletes=DEMO_ATHLETES[:1], jumps_per_athlete=jumps,
-                                      setup=RenderSetup(n_cameras=n_cameras, noise_px=noise_px))
+                                      setup=RenderSetup(n_cameras=n_cameras, noise_px=noise_px, seed=seed))
     run = run_session(session, base / "results", images=False, quiet=quiet)
-    report = {"noise_px": noise_px, "cameras": n_cameras, "jumps": {}}
+    report = {"noise_px": noise_px, "cameras": n_cameras, "seed": seed, "jumps": {}}
     for row in run["rows"]:
         key = f"{row['athlete']}_{row['jump']}"
         if row.get("status") != "ok":

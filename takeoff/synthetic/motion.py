@@ -11,7 +11,11 @@ How the motion is made consistent with Newton's law for the centre of mass (CoM)
   (in-run -> release posture); H(u) is the CoM height that the contact constraint gives. The normal force is
   prescribed, N(t) = m g cos(a) f(t/T) with f(x) = (1 - x^8)(1 + A (2x - x^2)) (one body weight in the in-run, a
   push peaking late, zero at release); the CoM height then follows h'' = N/m - g cos(a), and u(t) = H^-1(h(t)).
-  A is chosen so that h(T) = H(1): the posture reaches the release posture exactly at the edge.
+  A is chosen so that h(T) = H(1): the posture reaches the release posture exactly at the edge. h(t) is the
+  exact polynomial and H a C2 spline inverted to round-off, so the truth GRF is the designed N(t) (it was a
+  polynomial fit of u(t) before, whose last frames needed a negative normal force). The price of the geometry:
+  H'(u) falls towards full extension, so the extension speeds up at the end (knee ~1000 deg/s in the last
+  frames) and the pitch moment of the last ~10 ms can't be balanced by a centre of pressure on the skis.
 - Along the table the CoM accelerates by g sin(a) - mu N/m + F_aero,x/m (friction and drag), reaching
   ``speed`` at release; the pelvis X is set so the CoM follows that path.
 - Flight: the CoM is ballistic under gravity and the aerodynamic force; the joints keep extending with a
@@ -30,6 +34,7 @@ from typing import Callable
 import numpy as np
 from numpy.polynomial import Polynomial
 from scipy.integrate import cumulative_trapezoid
+from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from takeoff.model import com, site_positions
@@ -37,6 +42,8 @@ from takeoff.model import com, site_positions
 G = 9.80665
 MU = 0.018
 PUSH_POWER = 8      # how abruptly the normal force falls to zero at release
+FLIGHT_EXTENSION_LIMIT = 0.15   # after release the extension goes on by at most this share of its range (no joint
+                                # reaches its limit: a kink)
 
 
 @dataclass(frozen=True)
@@ -88,22 +95,23 @@ class TakeoffMotion:
         H = np.array([self._contact_pose(u)[1][1] for u in self._ugrid])
         H = np.maximum.accumulate(H)            # guard against tiny non-monotonic wiggles
         self._H = H - H[0]
-        # time grid and the normal-force profile that lifts the CoM by H(1) in T
-        self._t = np.linspace(0.0, T, 601)
-        x = self._t / T
+        # C2 spline of H(u) (inverted exactly below, so the CoM height follows h(t) to round-off)
+        self._H_spline = CubicSpline(self._ugrid, self._H)
+        if np.any(self._H_spline(np.linspace(0.0, 1.0, 20 * n_grid), 1) <= 0):
+            raise ValueError("the CoM height along the extension path is not increasing: no synthetic take-off "
+                             "for these posture angles")
+        # the normal-force profile that lifts the CoM by H(1) in T: h(x T) is a polynomial in x (exact)
+        X = Polynomial([0.0, 1.0])
 
         def rise(A):
-            acc = gn * (normal_force_shape(x, A) - 1)
-            vel = cumulative_trapezoid(acc, self._t, initial=0)
-            return cumulative_trapezoid(vel, self._t, initial=0)
+            return (gn * T * T) * ((1 - X ** PUSH_POWER) * (1 + A * (2 * X - X * X)) - 1).integ(2)
 
-        A = brentq(lambda A: rise(A)[-1] - self._H[-1], -0.9, 50.0)
+        A = brentq(lambda A: rise(A)(1.0) - self._H[-1], -0.9, 50.0)
         self.push_shape_A = A
+        self._h_of_x = rise(A)
+        self._t = np.linspace(0.0, T, 601)
+        x = self._t / T
         self.normal_force = m * gn * normal_force_shape(x, A)      # (601,) N on the table grid
-        self._h = rise(A)
-        u_of_t = np.interp(self._h, self._H + 1e-12 * self._ugrid, self._ugrid)
-        # smooth (C-infinity) fits so that finite-difference accelerations carry no interpolation kinks
-        self._u_poly = Polynomial.fit(self._t, u_of_t, 12)
         # along the table: a = g_x - mu N / m + F_x / m, with v(T) = speed
         ax = g[0] - spec.friction * self.normal_force / m + np.array([self.aero_force(t)[0] for t in self._t]) / m
         vx = cumulative_trapezoid(ax, self._t, initial=0)
@@ -120,7 +128,7 @@ class TakeoffMotion:
         h = 1e-5
         self._release_com_vel = (self._release_com - com(model, self._contact_q(T - h), self.data)) / h
         self._release_rate = (self._release_q - self._contact_q(T - h)) / h
-        self._u_rate_release = float(self._u_poly.deriv()(T))
+        self._u_rate_release = float(self._h_of_x.deriv()(1.0) / T / self._H_spline(1.0, 1))
         self._tilt_table = self._flight_pitch()
 
     # --- postures
@@ -167,9 +175,18 @@ class TakeoffMotion:
         self._set(q, "pelvis_tx", 0.0)
         return q, com(m, q, d)
 
+    def _u(self, t: float) -> float:
+        """Extension path parameter at t: H(u) = h(t), 0 before the extension starts."""
+        target = float(self._h_of_x(min(max(t, 0.0), self.spec.contact_time) / self.spec.contact_time))
+        if target <= 0.0:
+            return 0.0
+        if target >= self._H[-1]:
+            return 1.0
+        return brentq(lambda u: float(self._H_spline(u)) - target, 0.0, 1.0, xtol=1e-14, rtol=1e-15)
+
     def _contact_q_raw(self, t: float, x_shift: float) -> tuple[np.ndarray, float]:
         """Before t = 0 the athlete holds the in-run posture at the initial speed."""
-        u = float(np.clip(self._u_poly(max(t, 0.0)), 0.0, 1.0 + 1e-9))
+        u = self._u(t)
         q, c = self._contact_pose(u)
         x = self._x_poly(t) if t >= 0 else self._x_poly(0.0) + self._vx[0] * t + 0.5 * self._ax0 * t * t
         self._set(q, "pelvis_tx", float(x) + x_shift - c[0])
@@ -181,8 +198,7 @@ class TakeoffMotion:
     def _flight_joints(self, t: float) -> np.ndarray:
         """Joint angles in flight (pelvis orientation at its release value, translations 0)."""
         T = self.spec.contact_time
-        # the extension goes on by at most 15 % of its range, so no joint reaches its limit (a kink)
-        tau = min(self.spec.flight_extension_time, 0.15 / max(self._u_rate_release, 1e-9))
+        tau = min(self.spec.flight_extension_time, FLIGHT_EXTENSION_LIMIT / max(self._u_rate_release, 1e-9))
         u = 1.0 + self._u_rate_release * tau * (1 - np.exp(-(t - T) / tau))
         q = self._joint_q(u)
         for name in ("pelvis_tilt", "pelvis_list", "pelvis_rotation"):
