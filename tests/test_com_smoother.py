@@ -246,7 +246,7 @@ def test_jerk_prior_and_release_window_beat_reml_on_a_noisy_push():
     from takeoff.pipeline.process import RELEASE_JERK, TAKEOFF_JERK_SD
 
     rng = np.random.default_rng(5)
-    err_reml, err_prior, lams = [], [], []
+    err_reml, err_prior = [], []
     for k in range(8):
         t, c, y, ay, ax, known, on = _table_signal(rng)
         fr = fit_com_table(t, y, on, known, mu=0.018, start_acceleration_sd=2.0)

@@ -16,6 +16,12 @@ the raw (IK) CoM of the whole clip by penalised least squares with the physics t
 - lambda per axis from the data: restricted maximum likelihood (REML, default; the penalty read as a random-walk
   prior on the contact acceleration), generalised cross-validation, the noise level estimated from the
   residual of the flight fits (``smoothing="noise"``, needs flight frames), or a given number.
+- For the table fit also ``("jerk_sd", s)``: the penalty as a prior, jerk white noise of density s^2, so lambda
+  = noise variance / s^2 with the noise variance from the residuals (it follows the data's noise level), and
+  ``release_jerk=(window_s, factor)``: factor times the jerk allowed in the window before release, where the
+  force of a push falls fastest. REML undersmoothed the synthetic take-off (12.6 dof, 24 % BW GRF over six jumps);
+  the pipeline's prior (``process.TAKEOFF_JERK_SD`` = 8, ``RELEASE_JERK`` = (0.05, 3)), chosen on six jumps of
+  seed 0, gives 8.6 % BW there and 8.2 % on six held-out jumps of seed 1.
 
 For a take-off from a table (``fit_com_table``, ``physics="table"``) the contact physics of the table variant
 of ``estimate_grf`` is used as well: friction mu N along the table and no lateral force, so in contact only the
@@ -316,7 +322,8 @@ def smooth_com_with_flight(model, q_raw, q, qd, qdd, time, contact, known_accele
     CoM acceleration in flight (``flight_acceleration(model.mass, table.gravity, aero.total_force())``);
     smoothing: see ``fit_com_axis`` (one setting or three per axis). physics: 'free' (each axis on its own:
     any contact force, e.g. a lab floor) or 'table' (``fit_com_table``: friction mu N along the table, no lateral
-    force, as the table variant of ``estimate_grf``; noise_covariance, noise_scale passed on).
+    force, as the table variant of ``estimate_grf``; noise_covariance, noise_scale passed on; smoothing may be ("jerk_sd", s) and release_jerk (window_s, factor) there, see
+    ``fit_com_table``).
     Returns (q, qd, qdd, ComSmootherInfo)."""
     from takeoff.dynamics.com_filter import com_trajectory, root_translation_indices
     import pinocchio as pin
@@ -401,7 +408,10 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     not help on the synthetic take-off). start_acceleration_sd: m/s^2, a prior that the normal CoM acceleration
     in the first frame (if it is in contact) is 0 with this standard deviation — the athlete rides the straight
     in-run in a steady crouch before the extension; the end of a clip is where a smoother knows least, and
-    without the prior the estimate there drifts by up to 1 g. None = off. Returns a ComFit ((n, 3) arrays;
+    without the prior the estimate there drifts by up to 1 g. None = off. smoothing: 'reml', 'gcv', a number
+    (lambda relative to the data scale) or ("jerk_sd", s), s in m/s^3/sqrt(s) (module doc); release_jerk:
+    (window_s, factor) or None: the jerk penalty divided by factor^2 in the window before each release.
+    Returns a ComFit ((n, 3) arrays;
     lam, dof of the joint fit)."""
     t = np.asarray(time, dtype=float)
     n = t.size
@@ -448,12 +458,6 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     if scale_S is not None and scale_S.shape != (n, 3, 3):
         raise InputError(f"noise_covariance has shape {scale_S.shape}, expected ({n}, 3, 3)")
     S = np.tile(np.eye(3), (n, 1, 1)) if scale_S is None else scale_S
-    if smoothing == "cp":
-        # known noise: per-axis variance from the 4th differences of the raw CoM (white noise: var = 70 s^2; the
-        # motion's own 4th difference at 100+ Hz is ~1e-3 of it), Mallows' Cp picks lambda
-        d4 = np.diff(np.where(ok[:, None], c_raw, np.nan), 4, axis=0)
-        s2 = np.nanmean(d4 ** 2, axis=0) / 70.0
-        S = np.tile(np.diag(s2), (n, 1, 1))
     # noise_scale (n,): relative noise variance per frame (e.g. the triangulation covariance's trace), the 3x3
     # shape still estimated from the residuals
     vs = np.ones(n) if noise_scale is None else np.asarray(noise_scale, dtype=float)
@@ -472,8 +476,7 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
         Winv = np.zeros((n, 3, 3))
         good = ok & np.isfinite(S).all(axis=(1, 2))
         Winv[good] = np.linalg.pinv(S[good])
-        w_norm = np.mean(np.trace(Winv[good], axis1=1, axis2=2)) / 3
-        Winv /= w_norm
+        Winv /= np.mean(np.trace(Winv[good], axis1=1, axis2=2)) / 3
         Winv *= frame_w[:, None, None]
         # AR(1) errors in time (IK errors of neighbouring frames are correlated): whiten rows k - rho (k-1)
         X, y = np.empty_like(X0), np.empty_like(y0)
@@ -505,9 +508,6 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
             if smoothing == "gcv":
                 dof = float(np.trace(np.linalg.solve(A, XtWX)))
                 return n_eff * rss / max(n_eff - dof, 1e-9) ** 2
-            if smoothing == "cp":
-                dof = float(np.trace(np.linalg.solve(A, XtWX)))
-                return rss + 2.0 * dof / w_norm
             pen = rss + lam * float(np.sum((Dfull @ th - dy.b) ** 2))
             return (n_eff - (p - rank)) * np.log(max(pen, 1e-300)) + np.linalg.slogdet(A)[1] - rank * np.log(lam)
 
@@ -522,8 +522,8 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
             else:
                 lam = last_sigma2 / float(smoothing[1]) ** 2
         elif isinstance(smoothing, str):
-            if smoothing not in ("reml", "gcv", "cp"):
-                raise InputError(f"smoothing must be 'reml', 'gcv' or a positive number, got {smoothing!r}")
+            if smoothing not in ("reml", "gcv"):
+                raise InputError(f"smoothing must be 'reml', 'gcv', ('jerk_sd', s) or a positive number, got {smoothing!r}")
             grid = np.linspace(*LOG_LAMBDA_RANGE, 33)
             i = int(np.argmin([crit(g) for g in grid]))
             lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
@@ -531,12 +531,12 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
                                                 options={"xatol": 1e-3}).x
         else:
             if not float(smoothing) > 0:
-                raise InputError(f"smoothing must be 'reml', 'gcv' or a positive number, got {smoothing!r}")
+                raise InputError(f"smoothing must be 'reml', 'gcv', ('jerk_sd', s) or a positive number, got {smoothing!r}")
             lam = scale * float(smoothing)
         th, _, rss, A = solve(lam)
         last_sigma2 = rss / max(n_eff - float(np.trace(np.linalg.solve(A, XtWX))), 1.0)
         r = (y0 - np.einsum("nip,p->ni", X0, th))[ok]        # raw residuals
-        if scale_S is None and smoothing != "cp":
+        if scale_S is None:
             rs = r / np.sqrt(vs[ok])[:, None]
             S = np.tile(rs.T @ rs / max(r.shape[0] - 2, 1), (n, 1, 1)) * vs[:, None, None]
         if ar1:
