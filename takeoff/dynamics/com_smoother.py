@@ -135,7 +135,7 @@ class _Design:
         # continuous_release also over contact -> flight windows (the known flight acceleration goes into b)
         cols = np.flatnonzero(free)                      # theta index of each free column
         pos = {c: i for i, c in enumerate(cols)}
-        rows, b = [], []
+        rows, b, row_t = [], [], []
         stencil = {1: (-1.0, 1.0), 2: (1.0, -2.0, 1.0)}[order]
         m = len(stencil)
         for k in range(n - m + 1):
@@ -157,15 +157,14 @@ class _Design:
                     r[pos[2 + k + j]] = coef
             rows.append(r)
             b.append(bk)
+            row_t.append(t[k])
         D = np.array(rows) if rows else np.zeros((0, cols.size))
         b = np.array(b)
         if release_jerk is not None and rows:
             # before a release (contact -> flight) the force falls fastest: allow `factor` times the jerk there
             window, factor = release_jerk
             rel_t = t[np.flatnonzero(~flight[:-1] & flight[1:])]
-            t_row = np.array([t[k] for k in range(n - m + 1) if not flight[k:k + m].all()
-                              and not (flight[k:k + m].any() and (not continuous_release
-                                                                   or np.any(flight[k:k + m][:-1] & ~flight[k:k + m][1:])))])
+            t_row = np.array(row_t)
             near = np.zeros(len(rows), bool)
             for tr in rel_t:
                 near |= (t_row >= tr - window - 1e-9) & (t_row <= tr + 1e-9)
@@ -322,8 +321,8 @@ def smooth_com_with_flight(model, q_raw, q, qd, qdd, time, contact, known_accele
     CoM acceleration in flight (``flight_acceleration(model.mass, table.gravity, aero.total_force())``);
     smoothing: see ``fit_com_axis`` (one setting or three per axis). physics: 'free' (each axis on its own:
     any contact force, e.g. a lab floor) or 'table' (``fit_com_table``: friction mu N along the table, no lateral
-    force, as the table variant of ``estimate_grf``; noise_covariance, noise_scale passed on; smoothing may be ("jerk_sd", s) and release_jerk (window_s, factor) there, see
-    ``fit_com_table``).
+    force, as the table variant of ``estimate_grf``; noise_covariance, noise_scale passed on; there smoothing
+    may also be ("jerk_sd", s), and release_jerk (window_s, factor), see ``fit_com_table``).
     Returns (q, qd, qdd, ComSmootherInfo)."""
     from takeoff.dynamics.com_filter import com_trajectory, root_translation_indices
     import pinocchio as pin
@@ -471,6 +470,11 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     X0, y0 = np.where(ok[:, None, None], X, 0.0), np.where(ok[:, None], y, 0.0)
     rho = np.zeros(3)
     frame_w = np.ones(n)
+    jerk_sd = None
+    if isinstance(smoothing, tuple):
+        if len(smoothing) != 2 or smoothing[0] != "jerk_sd" or not float(smoothing[1]) > 0:
+            raise InputError(f"smoothing ('jerk_sd', s) needs a positive jerk_sd s, got {smoothing!r}")
+        jerk_sd = float(smoothing[1])
     last_sigma2 = None
     for it in range(iterations):
         Winv = np.zeros((n, 3, 3))
@@ -511,19 +515,18 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
             pen = rss + lam * float(np.sum((Dfull @ th - dy.b) ** 2))
             return (n_eff - (p - rank)) * np.log(max(pen, 1e-300)) + np.linalg.slogdet(A)[1] - rank * np.log(lam)
 
-        if isinstance(smoothing, tuple) and smoothing[0] == "jerk_sd":
+        if jerk_sd is not None:
             # a prior on the roughness of the normal acceleration: jerk white noise of density jerk_sd^2
             # (m^2/s^5), against the noise variance of the (normalised) residuals of the previous pass
-            if not float(smoothing[1]) > 0:
-                raise InputError(f"jerk_sd must be positive, got {smoothing[1]!r}")
             if last_sigma2 is None:       # first pass: REML, for a first noise estimate
                 grid = np.linspace(*LOG_LAMBDA_RANGE, 33)
                 lam = scale * 10 ** grid[int(np.argmin([crit(g) for g in grid]))]
             else:
-                lam = last_sigma2 / float(smoothing[1]) ** 2
+                lam = last_sigma2 / jerk_sd ** 2
         elif isinstance(smoothing, str):
             if smoothing not in ("reml", "gcv"):
-                raise InputError(f"smoothing must be 'reml', 'gcv', ('jerk_sd', s) or a positive number, got {smoothing!r}")
+                raise InputError(f"smoothing must be 'reml', 'gcv', ('jerk_sd', s) or a positive number, "
+                                 f"got {smoothing!r}")
             grid = np.linspace(*LOG_LAMBDA_RANGE, 33)
             i = int(np.argmin([crit(g) for g in grid]))
             lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
@@ -531,10 +534,12 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
                                                 options={"xatol": 1e-3}).x
         else:
             if not float(smoothing) > 0:
-                raise InputError(f"smoothing must be 'reml', 'gcv', ('jerk_sd', s) or a positive number, got {smoothing!r}")
+                raise InputError(f"smoothing must be 'reml', 'gcv', ('jerk_sd', s) or a positive number, "
+                                 f"got {smoothing!r}")
             lam = scale * float(smoothing)
         th, _, rss, A = solve(lam)
-        last_sigma2 = rss / max(n_eff - float(np.trace(np.linalg.solve(A, XtWX))), 1.0)
+        if jerk_sd is not None:
+            last_sigma2 = rss / max(n_eff - float(np.trace(np.linalg.solve(A, XtWX))), 1.0)
         r = (y0 - np.einsum("nip,p->ni", X0, th))[ok]        # raw residuals
         if scale_S is None:
             rs = r / np.sqrt(vs[ok])[:, None]

@@ -213,13 +213,14 @@ dorsiflexion), activations from 0.01."""
 def com_with_flight_physics(model, q_raw, q, qd, qdd, t, contact, table, loads, cameras, com_pos, mu):
     """Fit the CoM of the whole clip with the known physics (ballistic flight under gravity + aerodynamics;
     on the table friction mu*N and no lateral force; smoothing by the jerk prior TAKEOFF_JERK_SD, looser in the
-    RELEASE_JERK window; noise scaled by the cameras' triangulation geometry) and move the model's root to follow it (takeoff.dynamics.com_smoother)."""
+    RELEASE_JERK window; noise scaled by the cameras' triangulation geometry) and move the model's root to
+    follow it (takeoff.dynamics.com_smoother)."""
     from takeoff.dynamics.com_smoother import flight_acceleration, smooth_com_with_flight, triangulation_covariance
 
     acc = flight_acceleration(model.mass, table.gravity, loads.total_force())
     geo = np.trace(triangulation_covariance(list(cameras.values()), com_pos), axis1=1, axis2=2)
-    return smooth_com_with_flight(model, q_raw, q, qd, qdd, t, contact, acc, ("jerk_sd", TAKEOFF_JERK_SD), "table", mu,
-                                  noise_scale=geo, start_acceleration_sd=IN_RUN_ACCELERATION_SD,
+    return smooth_com_with_flight(model, q_raw, q, qd, qdd, t, contact, acc, ("jerk_sd", TAKEOFF_JERK_SD), "table",
+                                  mu, noise_scale=geo, start_acceleration_sd=IN_RUN_ACCELERATION_SD,
                                   release_jerk=RELEASE_JERK)
 
 

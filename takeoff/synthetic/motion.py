@@ -72,7 +72,7 @@ class TakeoffSpec:
 
 
 def normal_force_shape(x: np.ndarray, A: float) -> np.ndarray:
-    """f(x) = N / (m g cos a): 1 at the start, a late push, 0 at release (x = t / T)."""
+    """f(x) = N / (m g cos a): 1 at the start, a late push, 0 at release (x = t / T: array or Polynomial)."""
     return (1 - x ** PUSH_POWER) * (1 + A * (2 * x - x * x))
 
 
@@ -104,7 +104,7 @@ class TakeoffMotion:
         X = Polynomial([0.0, 1.0])
 
         def rise(A):
-            return (gn * T * T) * ((1 - X ** PUSH_POWER) * (1 + A * (2 * X - X * X)) - 1).integ(2)
+            return (gn * T * T) * (normal_force_shape(X, A) - 1).integ(2)
 
         A = brentq(lambda A: rise(A)(1.0) - self._H[-1], -0.9, 50.0)
         self.push_shape_A = A
