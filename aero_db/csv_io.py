@@ -26,6 +26,7 @@ import numpy as np
 from aero_db.database import AeroDatabase
 from aero_db.names import ANGLE_NAMES, PART_NAMES
 from takeoff.errors import InputError
+from takeoff.fileio import read_text
 
 ANGLE_COLUMNS = tuple(f"{a}_deg" for a in ANGLE_NAMES)
 FORCE_COLUMNS = ("fx_N", "fy_N", "fz_N", "mx_Nm", "my_Nm", "mz_Nm")
@@ -73,12 +74,7 @@ def _number(text: str, column: str, line: int, path: Path) -> float:
 def import_csv(path: str | Path, reference_height_m: float = 1.70) -> AeroDatabase:
     """Read a table (module docstring) into a database; InputError naming the line on malformed content."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError("table not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read table: {exc}", path) from exc
+    text = read_text(path, "table", encoding="utf-8-sig")
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise InputError("table is empty (expected a header line and rows)", path)

@@ -20,6 +20,7 @@ from aero_db.interpolate import RaggedTree
 from aero_db.names import (ANGLE_MEANINGS, ANGLE_NAMES, ANGLE_SYMBOLS, COMPONENT_UNITS, COMPONENTS,
                            DEFAULT_PART_BODIES, PART_REFERENCE_POINTS, WIND_AXES)
 from takeoff.errors import InputError
+from takeoff.fileio import read_text
 
 FORMAT = "takeoff-aero-db"
 VERSION = 1
@@ -201,11 +202,10 @@ def from_json(obj: dict, path: str | Path | None = None) -> AeroDatabase:
 def load_database(path: str | Path) -> AeroDatabase:
     """Read a database written by ``save_database`` (or by hand in the same format)."""
     path = Path(path)
+    text = read_text(path, "database file")
     try:
-        obj = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("database file not found", path) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
         raise InputError(f"cannot read database JSON: {exc}", path) from exc
     return from_json(obj, path)
 

@@ -58,6 +58,21 @@ def refuse_to_overwrite_input(out: str | Path, inputs: list[str | Path]) -> None
             raise InputError("refusing to overwrite an input file; choose another --out", out)
 
 
+def read_text(path: str | Path, what: str, error=None, encoding: str = "utf-8") -> str:
+    """The text of ``path``; ``error`` (an exception class taking (message, path), default InputError) naming
+    the file otherwise: "<what> not found" or "unreadable <what> (<reason>)"."""
+    from takeoff.errors import InputError
+
+    error = error or InputError
+    path = Path(path)
+    try:
+        return path.read_text(encoding=encoding)
+    except FileNotFoundError:
+        raise error(f"{what} not found", path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"unreadable {what} ({exc})", path) from None
+
+
 def read_csv_rows(path: str | Path, columns: tuple[str, ...], what: str = "CSV"):
     """Rows of a CSV whose header must be exactly ``columns`` (case and spaces ignored): a list of
     ``(line_number, fields)`` with blank lines skipped and every row checked to have ``len(columns)`` fields.
@@ -68,10 +83,7 @@ def read_csv_rows(path: str | Path, columns: tuple[str, ...], what: str = "CSV")
     from takeoff.errors import InputError
 
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"unreadable {what} ({exc})", path) from None
+    text = read_text(path, what, encoding="utf-8-sig")
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
     if header is None or tuple(h.strip().lower() for h in header) != tuple(columns):

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from takeoff.errors import ModelError
-from takeoff.fileio import atomic_write_text
+from takeoff.fileio import atomic_write_text, read_text
 
 FORMAT = "takeoff-model"
 VERSION = 1
@@ -269,12 +269,7 @@ def load_model(path: str | Path | None = None) -> Model:
     if p.suffix.lower() == ".osim":
         raise ModelError("this is an OpenSim model; convert it first: takeoff model import MODEL.osim --out "
                          "MODEL.json (or takeoff.model.import_osim)", p)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ModelError("model file not found", p) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(f"unreadable model file ({exc})", p) from None
+    text = read_text(p, "model file", ModelError)
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
