@@ -223,3 +223,27 @@ def test_length_factors_from_segment_scales(ms):
     f = ms2.length_factors_from_segment_scales({"pelvis": 1.2, "tibia_r": 1.0})
     np.testing.assert_allclose(f, [0.25 * 1.2 + 0.75, 1.0])
     assert ms2.subset(["soleus_r"]).path_bodies == ({"tibia_r": 0.5, "calcn_r": 0.5},)
+
+
+def test_single_pose_plan_matches_batch_plan_on_default_model():
+    """The one-pose path (length coefficients times monomial derivatives, sides stacked) gives the batch path's
+    lengths and moment arms to round-off on the default model (302 muscles, 15 span groups, degrees 4-15),
+    for evaluate and evaluate_compact, and on a subset whose groups have other shapes."""
+    from takeoff.model import load_model
+
+    full = load_model().require_muscles()
+    rng = np.random.default_rng(5)
+    for muscles in (full, full.subset(["gaslat_r", "soleus_r", "bflh_l", "rect_abd_r", "LD_L1_l"])):
+        lo = muscles.coordinate_centre - muscles.coordinate_scale
+        q = rng.uniform(lo, muscles.coordinate_centre + muscles.coordinate_scale,
+                        size=(20, len(muscles.coordinate_names)))
+        lengths, arms = muscles.evaluate(q)
+        _, pairs = muscles.evaluate_compact(q)
+        assert np.ptp(lengths, axis=0).min() > 0  # the poses do move every muscle
+        for i in range(len(q)):
+            l1, a1 = muscles.evaluate(q[i])
+            lc1, p1 = muscles.evaluate_compact(q[i])
+            np.testing.assert_allclose(l1, lengths[i], rtol=0, atol=1e-13)
+            np.testing.assert_allclose(a1, arms[i], rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(lc1, l1)
+            np.testing.assert_allclose(p1, pairs[i], rtol=0, atol=1e-12)

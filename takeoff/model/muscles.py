@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from takeoff.errors import InputError, ModelError
+from takeoff.model.muscle_evaluation import BatchPlan, SinglePosePlan
 
 _CHUNK = 128  # poses per pass in MuscleSet.evaluate
 PARAMETERS = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length", "pennation_at_optimal",
@@ -80,7 +81,8 @@ class MuscleSet:
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "coordinate_names", tuple(self.coordinate_names))
         object.__setattr__(self, "_index", {n: i for i, n in enumerate(self.names)})
-        object.__setattr__(self, "_plan", _EvaluationPlan(self))
+        object.__setattr__(self, "_plan", BatchPlan(self))
+        object.__setattr__(self, "_single_plan", None)  # built on the first one-pose call
 
     # ---------------------------------------------------------------- geometry
     @property
@@ -109,8 +111,14 @@ class MuscleSet:
         if q2.ndim != 2 or q2.shape[1] != len(self.coordinate_names):
             raise InputError(f"MuscleSet.evaluate: expected q of shape (n, {len(self.coordinate_names)}) "
                              f"({', '.join(self.coordinate_names)}), found {q.shape}")
-        plan = self._plan  # type: ignore[attr-defined]
         n, m, c = len(q2), len(self.names), len(self.coordinate_names)
+        if single:
+            plan1 = self._single()
+            out = plan1.outputs(q)
+            arms1 = np.zeros(m * c)
+            arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
+            return out[plan1.length_pos], arms1.reshape(m, c)
+        plan = self._plan  # type: ignore[attr-defined]
         lengths_t = np.empty((m, n))  # pose axis last: results are copied as whole rows
         arms_t = np.zeros((m * c, n))
         for a in range(0, n, _CHUNK):  # chunks keep the monomial and output work arrays in cache
@@ -118,7 +126,7 @@ class MuscleSet:
             lengths_t[:, a:a + _CHUNK] = out[plan.length_pos]
             arms_t[plan.ma_dst, a:a + _CHUNK] = out[plan.ma_src]
         lengths, arms = lengths_t.T, arms_t.reshape(m, c, n).transpose(2, 0, 1)
-        return (lengths[0], arms[0]) if single else (lengths, arms)
+        return lengths, arms
 
     @property
     def moment_arm_pairs(self) -> tuple[np.ndarray, np.ndarray]:
@@ -135,6 +143,10 @@ class MuscleSet:
         if q2.ndim != 2 or q2.shape[1] != len(self.coordinate_names):
             raise InputError(f"MuscleSet.evaluate_compact: expected q of shape (n, {len(self.coordinate_names)}), "
                              f"found {q.shape}")
+        if q.ndim == 1:
+            plan1 = self._single()
+            out = plan1.outputs(q)
+            return out[plan1.length_pos], out[plan1.ma_src]
         plan = self._plan  # type: ignore[attr-defined]
         lengths = np.empty((len(q2), len(self.names)))
         pairs = np.empty((len(q2), len(plan.ma_src)))
@@ -142,7 +154,13 @@ class MuscleSet:
             out = plan.outputs(q2[a:a + _CHUNK])
             lengths[a:a + _CHUNK] = out[plan.length_pos].T
             pairs[a:a + _CHUNK] = out[plan.ma_src].T
-        return (lengths[0], pairs[0]) if q.ndim == 1 else (lengths, pairs)
+        return lengths, pairs
+
+    def _single(self) -> SinglePosePlan:
+        """The one-pose evaluation plan, built on first use (it costs more to build than the batch plan)."""
+        if self._single_plan is None:  # type: ignore[attr-defined]
+            object.__setattr__(self, "_single_plan", SinglePosePlan(self, self._plan.ma_dst))  # type: ignore
+        return self._single_plan  # type: ignore[attr-defined]
 
     def lengths_and_rates(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lengths (n, m) in m and lengthening rates (n, m) in m/s: ``dl/dt = -sum_j r_j qdot_j``.
@@ -288,86 +306,6 @@ class MuscleSet:
 
     def __repr__(self) -> str:
         return f"MuscleSet({len(self.names)} muscles over {len(self.coordinate_names)} coordinates)"
-
-
-class _EvaluationPlan:
-    """Precomputed index and coefficient matrices for ``MuscleSet.evaluate``.
-
-    Muscles spanning the same coordinates form a group sharing the monomials of the group's highest degree.
-    The monomials of all groups sit in one array (n_monomials, n_poses), group after group, and are built level
-    by level (degree d = a degree d-1 monomial times one coordinate): one multiply per degree for all groups.
-    Each group's lengths and moment arms are then one matrix product ``W_group @ monomials[group rows]`` (W holds
-    the coefficients and, for the moment arms, those of ``-dl/dq`` re-expressed on the same monomials).
-    """
-
-    def __init__(self, ms: MuscleSet):
-        from takeoff.model.muscle_fit import monomial_exponents
-
-        m, c = len(ms.names), len(ms.coordinate_names)
-        self.m, self.c = m, c
-        self.centre = ms.coordinate_centre.copy()
-        self.inv_scale = 1.0 / ms.coordinate_scale
-        groups: dict[tuple[int, ...], list[int]] = {}
-        for i, p in enumerate(ms.polynomials):
-            groups.setdefault(tuple(p.spanned), []).append(i)
-        self.blocks = []  # (row0, row1, out0, out1, W (n_out_g, n_terms_g))
-        levels: dict[int, tuple[list[int], list[int], list[int]]] = {}  # degree -> (rows, parents, coordinate)
-        length_pos = np.zeros(m, dtype=np.int64)
-        ma_src, ma_dst = [], []
-        k0 = out0 = 0
-        for span, members in groups.items():
-            v = len(span)
-            deg = max(int(ms.polynomials[i].exponents.sum(axis=1).max(initial=0)) for i in members)
-            exps = monomial_exponents(v, deg)
-            row = {tuple(e): r for r, e in enumerate(exps.tolist())}
-            for r, e in enumerate(exps.tolist()):
-                if r == 0:
-                    levels.setdefault(0, ([], [], []))[0].append(k0)
-                    continue
-                j = max(jj for jj in range(v) if e[jj] > 0)
-                parent = list(e)
-                parent[j] -= 1
-                lv = levels.setdefault(sum(e), ([], [], []))
-                lv[0].append(k0 + r)
-                lv[1].append(k0 + row[tuple(parent)])
-                lv[2].append(span[j])
-            n_out = len(members) * (1 + v)
-            W = np.zeros((n_out, len(exps)))
-            for a, i in enumerate(members):
-                p = ms.polynomials[i]
-                for e, coef in zip(p.exponents.tolist(), p.coefficients):
-                    W[a, row[tuple(e)]] += coef
-                    for j in range(v):
-                        if e[j] > 0:
-                            low = list(e)
-                            low[j] -= 1
-                            W[len(members) + a * v + j, row[tuple(low)]] -= coef * e[j] * self.inv_scale[span[j]]
-                length_pos[i] = out0 + a
-                for j in range(v):
-                    ma_src.append(out0 + len(members) + a * v + j)
-                    ma_dst.append(i * c + span[j])
-            self.blocks.append((k0, k0 + len(exps), out0, out0 + n_out, np.ascontiguousarray(W)))
-            k0 += len(exps)
-            out0 += n_out
-        self.n_monomials, self.n_out = k0, out0
-        self.constant_rows = np.array(levels.pop(0, ([], [], []))[0], dtype=np.int64)
-        self.levels = [tuple(np.array(a, dtype=np.int64) for a in levels[d]) for d in sorted(levels)]
-        self.length_pos = length_pos
-        self.ma_src = np.array(ma_src, dtype=np.int64)
-        self.ma_dst = np.array(ma_dst, dtype=np.int64)
-
-    def outputs(self, q: np.ndarray) -> np.ndarray:
-        """(n_out, n) stacked group outputs: lengths and spanned-pair moment arms (see length_pos / ma_src)."""
-        n = q.shape[0]
-        xt = ((q - self.centre) * self.inv_scale).T  # (c, n)
-        mono = np.empty((self.n_monomials, n))
-        mono[self.constant_rows] = 1.0
-        for rows, parents, coords in self.levels:
-            mono[rows] = mono[parents] * xt[coords]
-        out = np.empty((self.n_out, n))
-        for k0, k1, o0, o1, W in self.blocks:
-            np.matmul(W, mono[k0:k1], out=out[o0:o1])
-        return out
 
 
 def handsfield_strength_factor(height_m: float, mass_kg: float, reference_height_m: float,
