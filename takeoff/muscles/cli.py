@@ -3,11 +3,17 @@
     takeoff so --model M.json --motion q.mot (--id id.sto | --grf G.mot --grf-map MAP) --out DIR
                [--summary-json S] [--start T0] [--end T1] [--filter-hz 12] [--weighting none|volume]
                [--min-activation 0] [--ignore-passive] [--solver daqp] [--reserve-threshold 1]
-               [--residual-threshold F] [--reserve-limit L]
+               [--residual-threshold F] [--reserve-limit L] [--curves degroote|millard|model]
+               [--curve-properties OSIM|defaults]
 
 MAP is an OpenSim ExternalLoads .xml (each ExternalForce is applied to its applied_to_body) or
 ``right=ground_force_1,left=ground_force_2`` (column prefixes of the GRF file: ``<p>_v[xyz]`` force N,
 ``<p>_p[xyz]`` point m, ``<p>_m[xyz]`` moment N·m, ground frame).
+
+--curves: De Groote et al. (2016) muscle curves (default), OpenSim's Millard 2012 curves, or 'model' (Millard when
+every muscle of the model is a Millard2012EquilibriumMuscle / Millard2012AccelerationMuscle, else De Groote).
+Millard curve properties come from the .osim the muscles were imported from when it is still there (else
+OpenSim's defaults), or from --curve-properties (an .osim, or 'defaults').
 """
 from __future__ import annotations
 
@@ -44,6 +50,10 @@ def register(subparsers) -> None:
                    help="also report pelvis residuals above this (N, N·m)")
     p.add_argument("--reserve-limit", type=float, default=None,
                    help="bound |reserve| on muscle-driven coordinates (N·m); frames needing more are infeasible")
+    p.add_argument("--curves", choices=("degroote", "millard", "model"), default="degroote",
+                   help="muscle curves: De Groote 2016, Millard 2012 (OpenSim), or what the model's muscles use")
+    p.add_argument("--curve-properties", default=None,
+                   help="Millard curve properties: an .osim or 'defaults' (default: the model's source .osim)")
     p.set_defaults(func=run_so)
 
 
@@ -191,11 +201,16 @@ def _run(args) -> int:
     result = static_optimisation(model, q_f, qd, tau, time=time, weighting=args.weighting,
                                  min_activation=args.min_activation, include_passive=not args.ignore_passive,
                                  solver=args.solver, reserve_threshold=args.reserve_threshold,
-                                 residual_threshold=args.residual_threshold, reserve_limit=args.reserve_limit)
+                                 residual_threshold=args.residual_threshold, reserve_limit=args.reserve_limit,
+                                 curves=args.curves, curve_source=args.curve_properties)
     files = write_so_outputs(result, out, args.summary_json)
+    if "not found" in result.settings["curves"]:
+        print("warning: the .osim the muscles were imported from was not found; the Millard curves use OpenSim's "
+              "default curve properties (give the .osim with --curve-properties)", file=sys.stderr)
     s = result.summary()
     print(f"static optimisation: {s['frames']} frames, {s['muscles']} muscles, {s['mean_solve_ms']:.2f} ms/frame "
-          f"({args.solver}); wrote {', '.join(p.name for p in files.values())} to {out}")
+          f"({args.solver}); curves: {result.settings['curves']}; wrote {', '.join(p.name for p in files.values())} "
+          f"to {out}")
     if s["infeasible_frames"]:
         print(f"INFEASIBLE: {len(s['infeasible_frames'])} frame(s) (reserve limit exceeded or solver failed; "
               f"their reserves come from an unbounded re-solve): frames {s['infeasible_frames'][:20]}")

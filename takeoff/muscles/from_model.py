@@ -80,9 +80,49 @@ def muscle_kinematics(muscle_set, model_coordinates: Sequence[str], q: np.ndarra
     return lengths, rates, out
 
 
+MILLARD_CLASSES = ("Millard2012EquilibriumMuscle", "Millard2012AccelerationMuscle")
+
+
+def model_curves(muscle_set) -> str:
+    """'millard' when every muscle of ``muscle_set`` is a Millard 2012 muscle (``muscle_classes``), else
+    'degroote' (also when the classes are unknown)."""
+    classes = tuple(getattr(muscle_set, "muscle_classes", ()) or ())
+    return "millard" if classes and all(c in MILLARD_CLASSES for c in classes) else "degroote"
+
+
+def millard_curve_properties(muscle_set, source=None, model_path=None):
+    """(per-muscle Millard curve properties or None, where they came from) for ``muscle_set``.
+
+    source: None reads the .osim the muscles were imported from (``muscle_set.source``, a relative path taken
+    from the working folder or else from the folder of ``model_path``, the model file) when it is still there,
+    else uses OpenSim's default curve properties; 'defaults' forces the defaults; a path reads that .osim.
+    """
+    from pathlib import Path
+
+    from takeoff.muscles.millard import read_osim_curve_properties
+
+    if source == "defaults":
+        return None, "OpenSim defaults"
+    path = Path(source if source is not None else (getattr(muscle_set, "source", "") or ""))
+    if source is None and path.name and not path.is_absolute() and not path.is_file() and model_path:
+        path = Path(model_path).parent / path
+    if not path.name or not path.is_file():
+        if source is not None:
+            raise InputError("OpenSim model with the muscle curve properties not found", path)
+        return None, "OpenSim defaults (the source .osim was not found)"
+    try:
+        props = read_osim_curve_properties(path)
+    except Exception as exc:  # XML or number parse errors
+        raise InputError(f"cannot read the muscle curve properties ({exc})", path) from None
+    missing = [n for n in muscle_set.names if n not in props]
+    note = f"; OpenSim defaults for {len(missing)} muscle(s) it lacks" if missing else ""
+    return [props.get(n) for n in muscle_set.names], f"{path.name}{note}"
+
+
 def static_optimisation(model, q, qd, tau: NamedArray, *, time=None, weighting: str = "none",
                         reserve_optimal_force: dict[str, float] | None = None, include_locked: bool = False,
-                        reserve_limit: float | None = None, **kwargs):
+                        reserve_limit: float | None = None, curves: str = "degroote", curve_source=None,
+                        **kwargs):
     """Static optimisation of ``model``'s muscles along q, qd (n, model.n_coordinates) for moments ``tau``.
 
     tau: NamedArray (n, k) N·m / N named by coordinate or by OpenSim ID column (``takeoff.dynamics`` IDResult
@@ -90,9 +130,11 @@ def static_optimisation(model, q, qd, tau: NamedArray, *, time=None, weighting: 
     coordinate is actuated (locked ones too with ``include_locked``); pelvis residuals get optimal force 1000,
     every other reserve 1 N·m unless ``reserve_optimal_force`` names it. reserve_limit: |reserve| bound (N·m)
     on the coordinates muscles span (frames needing more are reported infeasible); None = unbounded. weighting: 'none' or 'volume'
-    (cost weights ``MuscleSet.volume_weights()``). Other keyword arguments go to
+    (cost weights ``MuscleSet.volume_weights()``). curves: 'degroote', 'millard' (OpenSim's Millard 2012 curves
+    with each muscle's curve properties: see ``millard_curve_properties`` for ``curve_source``) or 'model'
+    (``model_curves``: Millard when every muscle is a Millard 2012 muscle). Other keyword arguments go to
     ``solve_static_optimisation_forces`` (min_activation, solver, include_passive, reserve_bounds, ...).
-    Returns ``SOResult``.
+    Returns ``SOResult``; ``settings["curves"]`` names the curves and where their properties came from.
     """
     from takeoff.muscles.static_optimisation import default_reserve_optimal_force, solve_static_optimisation
 
@@ -124,8 +166,17 @@ def static_optimisation(model, q, qd, tau: NamedArray, *, time=None, weighting: 
     if reserve_limit is not None:
         spanned = np.any(arms != 0.0, axis=(0, 1))
         kwargs["reserve_bounds"] = np.where(spanned, float(reserve_limit), np.inf)
+    if curves == "model":
+        curves = model_curves(muscle_set)
+    if curves not in ("degroote", "millard"):
+        raise InputError(f"curves must be 'degroote', 'millard' or 'model', found {curves!r}")
+    properties, origin = millard_curve_properties(muscle_set, curve_source, getattr(model, "path", None)) \
+        if curves == "millard" else (None, "")
     result = solve_static_optimisation(muscle_set, lengths, rates, arms, tau_model.values[:, keep], coords, ropt,
-                                       time=time, weights=weights, **kwargs)
+                                       time=time, weights=weights, curves=curves, curve_properties=properties,
+                                       **kwargs)
+    if curves == "millard":
+        result.settings["curves"] = f"Millard 2012 (OpenSim), curve properties: {origin}"
     result.settings["weights"] = weighting
     result.settings["model"] = getattr(model, "name", "")
     return result

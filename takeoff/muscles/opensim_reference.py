@@ -59,7 +59,6 @@ def extract(model_path: str, motion: str, out: str, cutoff_hz: float = 12.0, sta
     keep = (t >= start - 1e-9) & (t <= end + 1e-9)
     t = t[keep][::max(int(stride), 1)]
     splines = osim.GCVSplineSet(5, sto)
-    labels = [sto.getColumnLabels().get(i) for i in range(sto.getColumnLabels().getSize())]
     if coordinates is None:
         coordinates = coord_names
     muscle_names = [muscles.get(i).getName() for i in range(muscles.getSize())]

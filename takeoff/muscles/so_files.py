@@ -41,7 +41,7 @@ def write_so_outputs(result, out_dir: str | Path, summary_json: str | Path | Non
     out.mkdir(parents=True, exist_ok=True)
     t = result.time
     files = {}
-    header = {"solver": result.settings.get("solver", ""), "curves": "DeGroote2016", "tendon": "rigid"}
+    header = {"solver": result.settings.get("solver", ""), "curves": result.settings.get("curves", ""), "tendon": "rigid"}
     files["activations"] = write_storage(out / "activations.sto", t, result.activations.names,
                                          result.activations.values, title="Static Optimization activations",
                                          extra_header=header)

@@ -7,7 +7,8 @@ Per frame k (as OpenSim's StaticOptimization, rigid tendon)::
                 a_min_i <= a_i <= 1
 
 with A_i = F0_i f_L(l) f_V(v) cos(alpha) (force along the tendon at full activation), P_i = F0_i f_PE(l) cos(alpha)
-(passive force along the tendon), De Groote et al. (2016) curves (``takeoff.muscles.curves``), reserve
+(passive force along the tendon), De Groote et al. (2016) curves (``takeoff.muscles.curves``, the default) or
+OpenSim's Millard 2012 curves (``takeoff.muscles.millard``, ``curves="millard"``), reserve
 actuators e_j of optimal force R_j (the reserve torque is R_j e_j; R_j = 1 N·m makes a 1 N·m reserve cost as
 much as one fully active muscle: the heavy penalty). Coordinates that no muscle spans are not in the QP: their
 reserve is tau_j exactly. It is a QP in (a, e) whose Hessian and constraint sparsity do not change between
@@ -25,7 +26,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from takeoff.errors import InputError
-from takeoff.muscles import curves
+from takeoff.muscles import curves as curves_mod
+from takeoff.muscles import millard
 from takeoff.results import NamedArray
 
 PELVIS_RESIDUALS = ("pelvis_tilt", "pelvis_list", "pelvis_rotation", "pelvis_tx", "pelvis_ty", "pelvis_tz")
@@ -94,24 +96,50 @@ class SOResult:
         }
 
 
-def muscle_force_terms(muscle_params, lengths: np.ndarray, length_rates: np.ndarray):
-    """Rigid-tendon force terms with De Groote (2016) curves.
+CURVES = ("degroote", "millard")
+CURVE_LABELS = {"degroote": "De Groote et al. 2016", "millard": "Millard 2012 (OpenSim)"}
+
+
+def muscle_force_terms(muscle_params, lengths: np.ndarray, length_rates: np.ndarray, curves: str = "degroote",
+                       curve_properties=None):
+    """Rigid-tendon force terms with De Groote (2016) or Millard (2012, as OpenSim 4.6) curves.
 
     muscle_params: object with (m,) arrays ``max_isometric_force`` N, ``optimal_fiber_length`` m,
     ``tendon_slack_length`` m, ``pennation_at_optimal`` rad, ``max_contraction_velocity`` optimal lengths / s
     (a ``takeoff.model.muscles.MuscleSet`` fits). lengths, length_rates: (n, m) m, m/s.
+    curves: "degroote" or "millard". curve_properties (Millard only): None (OpenSim's default curve properties
+    for every muscle), a mapping muscle name -> {curve class -> {property: value}} (``millard.
+    read_osim_curve_properties``; muscles it lacks take the defaults; needs ``muscle_params.names``) or a
+    sequence of m such per-muscle dicts.
     Returns ``(active (n, m) N, passive (n, m) N, state)``: active = F0 f_L f_V cos(alpha) (tendon force per unit
     activation), passive = F0 f_PE cos(alpha), state = dict of (n, m) ``norm_fibre_length``,
     ``norm_fibre_velocity``, ``cos_pennation``.
     """
+    if curves not in CURVES:
+        raise InputError(f"muscle curves must be one of {', '.join(CURVES)}, found {curves!r}")
+    if curve_properties is not None and curves != "millard":
+        raise InputError("curve_properties are Millard curve properties; they need curves='millard'")
     f0 = np.asarray(muscle_params.max_isometric_force, dtype=float)
     lopt = np.asarray(muscle_params.optimal_fiber_length, dtype=float)
     vmax = np.asarray(muscle_params.max_contraction_velocity, dtype=float) * lopt
-    lm, cos_a, vm = curves.rigid_tendon_fibre_state(lengths, length_rates, lopt, muscle_params.tendon_slack_length,
-                                                    muscle_params.pennation_at_optimal)
+    lm, cos_a, vm = curves_mod.rigid_tendon_fibre_state(lengths, length_rates, lopt,
+                                                        muscle_params.tendon_slack_length,
+                                                        muscle_params.pennation_at_optimal)
     ln, vn = lm / lopt, vm / vmax
-    active = f0 * curves.active_force_length(ln) * curves.force_velocity(vn) * cos_a
-    passive = f0 * curves.passive_force_length(ln) * cos_a
+    if curves == "millard":
+        if isinstance(curve_properties, dict):
+            curve_properties = [curve_properties.get(name) for name in muscle_params.names]
+        try:
+            f_l = millard.per_muscle("ActiveForceLengthCurve", ln, curve_properties)
+            f_v = millard.per_muscle("ForceVelocityCurve", vn, curve_properties)
+            f_pe = millard.per_muscle("FiberForceLengthCurve", ln, curve_properties)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"Millard curve properties: {exc}") from None
+    else:
+        f_l, f_v, f_pe = curves_mod.active_force_length(ln), curves_mod.force_velocity(vn), \
+            curves_mod.passive_force_length(ln)
+    active = f0 * f_l * f_v * cos_a
+    passive = f0 * f_pe * cos_a
     return active, passive, {"norm_fibre_length": ln, "norm_fibre_velocity": vn, "cos_pennation": cos_a}
 
 
@@ -122,18 +150,27 @@ def default_reserve_optimal_force(coordinate_names: Sequence[str]) -> np.ndarray
 
 
 def solve_static_optimisation(muscle_params, lengths, length_rates, moment_arms, tau, coordinate_names,
-                              reserve_optimal_force=None, **kwargs) -> SOResult:
+                              reserve_optimal_force=None, *, curves: str = "degroote", curve_properties=None,
+                              **kwargs) -> SOResult:
     """Static optimisation from musculotendon kinematics (no model needed).
 
     muscle_params: see ``muscle_force_terms`` plus ``names`` (m,). lengths, length_rates: (n, m) m, m/s.
     moment_arms: (n, m, c) m (r = -dl/dq, about the independent coordinates). tau: (n, c) N·m / N, the joint
     moments to reproduce, columns = ``coordinate_names`` (c,). reserve_optimal_force: (c,) or None (defaults:
-    ``default_reserve_optimal_force``). Other keyword arguments: see ``solve_static_optimisation_forces``.
+    ``default_reserve_optimal_force``). curves, curve_properties: see ``muscle_force_terms``; the result's
+    ``settings["curves"]`` names the curves used. Other keyword arguments: see
+    ``solve_static_optimisation_forces``.
     """
     lengths = np.asarray(lengths, dtype=float)
-    active, passive, _ = muscle_force_terms(muscle_params, lengths, length_rates)
-    return solve_static_optimisation_forces(active, passive, moment_arms, tau, coordinate_names,
-                                            tuple(muscle_params.names), reserve_optimal_force, **kwargs)
+    active, passive, _ = muscle_force_terms(muscle_params, lengths, length_rates, curves, curve_properties)
+    result = solve_static_optimisation_forces(active, passive, moment_arms, tau, coordinate_names,
+                                              tuple(muscle_params.names), reserve_optimal_force, **kwargs)
+    label = CURVE_LABELS[curves]
+    if curves == "millard":
+        label += " with OpenSim's default curve properties" if curve_properties is None else \
+            " with per-muscle curve properties"
+    result.settings["curves"] = label
+    return result
 
 
 def _check_inputs(active, passive, moment_arms, tau, coordinate_names, muscle_names):
@@ -318,7 +355,7 @@ def solve_static_optimisation_forces(active, passive, moment_arms, tau, coordina
         frames_at_upper_bound=at_upper, reserve_report=report, solve_ms=solve_ms,
         settings={"solver": solver, "cost": "sum w a^2 + sum (reserve / optimal force)^2",
                   "weights": "custom" if weights is not None else "none", "tendon": "rigid",
-                  "curves": "De Groote et al. 2016", "reserve_optimal_force": dict(zip(coordinate_names,
+                  "curves": "given force terms", "reserve_optimal_force": dict(zip(coordinate_names,
                                                                                         ropt.tolist())),
                   "passive_forces": "included" if include_passive else "ignored",
                   "min_activation": float(np.min(a_lo)), "max_activation": float(np.max(a_hi)),
