@@ -7,9 +7,10 @@ moments come from takeoff's inverse dynamics with the measured GRF (default) or 
 Three settings are solved: the issue's (De Groote curves with passive fibre forces, activations >= 0),
 OpenSim's (passive forces left out, activations >= 0.01, which is what OpenSim 4.6 StaticOptimization does), and
 OpenSim's with the Millard 2012 curves the model's muscles declare (``curves="millard"``, each muscle's curve
-properties read from the .osim). Prints, for every muscle, the activation RMS against
-``DJ1_so_StaticOptimization_activation.sto`` with what explains a difference (normalised fibre length, active
-force-length of both curve families there, passive force, reserves), and the joint-moment check.
+properties as stored with the model by ``takeoff model import``, or read from ``--osim`` when given). Prints,
+for every muscle, the activation RMS against ``DJ1_so_StaticOptimization_activation.sto`` with what explains a
+difference (normalised fibre length, active force-length of both curve families there, passive force,
+reserves), and the joint-moment check.
 """
 from __future__ import annotations
 
@@ -34,15 +35,17 @@ def main() -> int:
     ap.add_argument("--filter-hz", type=float, default=12.0)
     ap.add_argument("--id-source", choices=("grf", "opensim"), default="grf")
     ap.add_argument("--solver", default="daqp")
-    ap.add_argument("--osim", type=Path, default=DATA / "optimized_scale_and_markers.osim",
-                    help="the .osim whose Millard curve properties the Millard run uses")
+    ap.add_argument("--osim", type=Path, default=None,
+                    help="an .osim whose Millard curve properties the Millard run uses (default: those stored with "
+                         "the model)")
     args = ap.parse_args()
 
     from takeoff.kinematics.filtering import derivatives
     from takeoff.model.model import load_model
     from takeoff.muscles.cli import parse_grf_map, read_grf, read_motion, resample_table
     from takeoff.muscles import curves, millard
-    from takeoff.muscles.from_model import moments_on_independent_coordinates, static_optimisation
+    from takeoff.muscles.from_model import (millard_curve_properties, moments_on_independent_coordinates,
+                                            static_optimisation)
     from takeoff.muscles.static_optimisation import muscle_force_terms
     from takeoff.opensim_files import read_storage
     from takeoff.results import NamedArray
@@ -75,17 +78,18 @@ def main() -> int:
         "issue (passive on, a>=0)": dict(include_passive=True, min_activation=0.0),
         "OpenSim-like (passive off, a>=0.01)": dict(include_passive=False, min_activation=0.01),
         "Millard, OpenSim-like": dict(include_passive=False, min_activation=0.01, curves="millard",
-                                      curve_source=str(args.osim)),
+                                      curve_source=None if args.osim is None else str(args.osim)),
     }
     results = {k: static_optimisation(model, qf[keep], qd[keep], tau_k, time=t, solver=args.solver, **kw)
                for k, kw in runs.items()}
     lengths, rates = ms.lengths_and_rates(qf[keep][:, [model.coordinate_names.index(c) for c in ms.coordinate_names]],
                                           qd[keep][:, [model.coordinate_names.index(c) for c in ms.coordinate_names]])
     _, passive, state = muscle_force_terms(ms, lengths, rates)
-    props = millard.read_osim_curve_properties(args.osim)
+    print(f"Millard curve properties: {results['Millard, OpenSim-like'].settings['curves']}")
+    props, _ = millard_curve_properties(ms, None if args.osim is None else str(args.osim), args.model_json)
     ln_max = state["norm_fibre_length"].max(axis=0)
     fl_dg = curves.active_force_length(ln_max)
-    fl_mi = millard.per_muscle("ActiveForceLengthCurve", ln_max, [props.get(n) for n in ms.names])
+    fl_mi = millard.per_muscle("ActiveForceLengthCurve", ln_max, props)
     print(f"\n{len(t)} frames {t[0]:.2f}-{t[-1]:.2f} s; activation RMS vs OpenSim (* = major leg muscle)")
     print(f"{'muscle':14s} " + " ".join(f"{k[:22]:>22s}" for k in runs) + "   max l/lopt  f_L DG / Millard there"
           "  peak passive N (DG)")

@@ -221,3 +221,48 @@ def test_so_cli_with_millard_curves(millard_model, tmp_path, capsys):
     from takeoff.errors import InputError
     with pytest.raises(InputError):
         muscle_force_terms(ms, lengths, rates, curves="hill")
+
+
+def test_so_uses_curve_properties_stored_with_the_model(millard_model, tmp_path):
+    """Properties stored in the MuscleSet (as ``takeoff model import`` keeps them) serve curves='millard' with
+    no .osim anywhere: the model JSON moved to another folder, its source .osim gone. An explicit curve_source
+    still wins."""
+    import dataclasses
+
+    from takeoff.model.model import load_model, save_model
+    from takeoff.muscles.from_model import static_optimisation
+    from takeoff.results import NamedArray
+
+    path, base, osim = millard_model
+    stored = millard.read_osim_curve_properties(osim)
+    ms = load_model(path).muscles
+    ms = dataclasses.replace(ms, curve_properties=tuple(stored[n] for n in ms.names),
+                             source="../gone/two_knee_muscles.osim")
+    moved = tmp_path / "elsewhere" / "model.json"
+    moved.parent.mkdir()
+    save_model(base.with_muscles(ms), moved)
+    model = load_model(moved)
+    assert model.muscles.curve_properties[0] == stored["vaslat_r"]
+    n = 20
+    q = np.tile(np.asarray(base.default_q, float), (n, 1))
+    k = base.coordinate_index("knee_angle_r")
+    q[:, k] = -np.linspace(0.0, 1.0, n)                          # vaslat_r at l/lopt 1.0..1.4
+    qd = np.zeros_like(q)
+    tau = np.zeros((n, base.n_coordinates))
+    tau[:, k] = 40.0
+    tau = NamedArray(tuple(base.coordinate_names), tau, "N·m")
+    runs = {src: static_optimisation(model, q, qd, tau, curves="millard", curve_source=src)
+            for src in (None, "defaults", str(osim))}
+    assert runs[None].settings["curves"] == "Millard 2012 (OpenSim), curve properties: stored with the model"
+    assert runs["defaults"].settings["curves"].endswith("curve properties: OpenSim defaults")
+    assert runs[str(osim)].settings["curves"].endswith(f"curve properties: {osim.name}")
+    np.testing.assert_allclose(runs[None].activations["vaslat_r"], runs[str(osim)].activations["vaslat_r"],
+                               rtol=1e-9, atol=1e-12)
+    # vaslat_r's stored curves differ from the defaults at long fibres: so do the activations
+    diff = np.abs(runs[None].activations["vaslat_r"] - runs["defaults"].activations["vaslat_r"])
+    assert diff[-5:].min() > 0.01
+    # the same set without stored properties and its .osim gone falls back to the defaults, saying so
+    bare = base.with_muscles(dataclasses.replace(ms, curve_properties=()))
+    fallback = static_optimisation(bare, q, qd, tau, curves="millard")
+    assert "not found" in fallback.settings["curves"]
+    np.testing.assert_allclose(fallback.activations["vaslat_r"], runs["defaults"].activations["vaslat_r"])

@@ -247,3 +247,46 @@ def test_single_pose_plan_matches_batch_plan_on_default_model():
             np.testing.assert_allclose(a1, arms[i], rtol=0, atol=1e-12)
             np.testing.assert_array_equal(lc1, l1)
             np.testing.assert_allclose(p1, pairs[i], rtol=0, atol=1e-12)
+
+
+VASLAT_CURVES = {"ActiveForceLengthCurve": {"min_norm_active_fiber_length": 0.25, "minimum_value": 0.0},
+                 "ForceVelocityCurve": {},
+                 "FiberForceLengthCurve": {"strain_at_zero_force": -0.1, "strain_at_one_norm_force": 0.6}}
+
+
+def test_curve_properties_roundtrip_subset_scaled_and_old_files(ms):
+    import copy
+
+    d = ms.to_dict()
+    assert ms.curve_properties == () and all("curves" not in mu for mu in d["muscles"])
+    stored = MuscleSet.from_dict({**d, "muscles": [{**d["muscles"][0], "curves": VASLAT_CURVES},
+                                                   {**d["muscles"][1], "curves": {}}]})
+    assert stored.curve_properties == (VASLAT_CURVES, {})
+    back = MuscleSet.from_dict(json.loads(json.dumps(stored.to_dict())))
+    assert back.curve_properties == (VASLAT_CURVES, {})
+    assert [mu["curves"] for mu in stored.to_dict()["muscles"]] == [VASLAT_CURVES, {}]
+    assert stored.subset(["soleus_r", "bflh_r"]).curve_properties == ({}, VASLAT_CURVES)
+    assert stored.subset(["soleus_r"]).curve_properties == ({},)
+    assert stored.scaled(np.array([1.1, 0.9]), 2.0).curve_properties == stored.curve_properties
+    # an old file (no "curves" anywhere) loads with the properties unknown, and stays so through to_dict
+    old = MuscleSet.from_dict(json.loads(json.dumps(d)))
+    assert old.curve_properties == () and old.subset(["bflh_r"]).curve_properties == ()
+    assert all("curves" not in mu for mu in old.to_dict()["muscles"])
+    # copied: not shared with the caller's dicts
+    given = copy.deepcopy(VASLAT_CURVES)
+    own = _with_curve_properties(ms, (given, None))
+    given["ActiveForceLengthCurve"]["minimum_value"] = 0.5
+    assert own.curve_properties == (VASLAT_CURVES, {})
+    json.dumps(own.to_dict())
+    with pytest.raises(ModelError, match="1 entries for 2 muscles"):
+        _with_curve_properties(ms, ({},))
+    with pytest.raises(ModelError, match=r"curve_properties\[0\]"):
+        MuscleSet.from_dict({**d, "muscles": [{**d["muscles"][0], "curves": {"ActiveForceLengthCurve": "x"}},
+                                              d["muscles"][1]]})
+
+
+def _with_curve_properties(ms: MuscleSet, curve_properties) -> MuscleSet:
+    import dataclasses
+
+    return MuscleSet(**{f.name: getattr(ms, f.name) for f in dataclasses.fields(ms) if f.name != "curve_properties"},
+                     curve_properties=curve_properties)

@@ -14,7 +14,7 @@ NumPy only (no OpenSim, no CasADi here).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -24,6 +24,24 @@ from takeoff.model.muscle_evaluation import BatchPlan, SinglePosePlan
 _CHUNK = 128  # poses per pass in MuscleSet.evaluate
 PARAMETERS = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length", "pennation_at_optimal",
               "max_contraction_velocity")
+
+
+def _curve_properties(value, n_muscles: int) -> tuple:
+    """``MuscleSet.curve_properties`` checked (() or one mapping per muscle) and copied into dicts of curve class
+    -> dict of property -> float (None values, meaning OpenSim's default, are left out)."""
+    value = tuple(value or ())
+    if value and len(value) != n_muscles:
+        raise ModelError(f"MuscleSet.curve_properties: {len(value)} entries for {n_muscles} muscles")
+    out = []
+    for i, per_muscle in enumerate(value):
+        try:
+            curves = {str(curve): {str(k): float(v) for k, v in (props or {}).items() if v is not None}
+                      for curve, props in (per_muscle or {}).items()}
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise ModelError(f"MuscleSet.curve_properties[{i}]: expected {{curve class: {{property: number}}}} "
+                             f"({exc})") from None
+        out.append(curves)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -48,6 +66,13 @@ class MuscleSet:
     ``length_max``, ``moment_arm_rms``, ``moment_arm_max``, plus ``degree``, ``n_train``, ``n_test``.
     ``path_bodies`` (optional, per muscle): body name -> share of the path length on that body at the default
     pose, for ``length_factors_from_segment_scales``.
+    ``curve_properties`` (optional, per muscle): the muscle curve properties the source model stores, curve
+    class (``ActiveForceLengthCurve``, ``ForceVelocityCurve``, ``FiberForceLengthCurve``) -> {property: value}
+    as ``takeoff.muscles.millard.read_osim_curve_properties`` gives per muscle (properties left out take
+    OpenSim's defaults; an empty dict: none stored for that muscle, e.g. not a Millard 2012 muscle). Used by
+    static optimisation with the Millard curves; ``()`` means unknown (a set imported before they were kept).
+    Copied on construction; kept by ``subset``, ``scaled`` (the curves are dimensionless) and the JSON form (a
+    per-muscle ``"curves"`` entry).
     """
 
     names: tuple[str, ...]
@@ -64,6 +89,7 @@ class MuscleSet:
     muscle_classes: tuple[str, ...] = ()
     source: str = ""
     path_bodies: tuple[dict[str, float], ...] = ()
+    curve_properties: tuple[Mapping[str, Mapping[str, float]], ...] = ()
 
     def __post_init__(self):
         m, c = len(self.names), len(self.coordinate_names)
@@ -80,6 +106,7 @@ class MuscleSet:
             raise ModelError("MuscleSet: duplicate muscle names")
         object.__setattr__(self, "names", tuple(self.names))
         object.__setattr__(self, "coordinate_names", tuple(self.coordinate_names))
+        object.__setattr__(self, "curve_properties", _curve_properties(self.curve_properties, m))
         object.__setattr__(self, "_index", {n: i for i, n in enumerate(self.names)})
         object.__setattr__(self, "_plan", BatchPlan(self))
         object.__setattr__(self, "_single_plan", None)  # built on the first one-pose call
@@ -199,7 +226,8 @@ class MuscleSet:
             fit_report={self.names[i]: dict(self.fit_report[self.names[i]]) for i in idx
                         if self.names[i] in self.fit_report},
             muscle_classes=tuple(self.muscle_classes[i] for i in idx) if self.muscle_classes else (),
-            source=self.source, path_bodies=tuple(self.path_bodies[i] for i in idx) if self.path_bodies else ())
+            source=self.source, path_bodies=tuple(self.path_bodies[i] for i in idx) if self.path_bodies else (),
+            curve_properties=tuple(self.curve_properties[i] for i in idx) if self.curve_properties else ())
 
     def scaled(self, length_factor: np.ndarray | float = 1.0, force_factor: float = 1.0) -> "MuscleSet":
         """Scaled copy: fibre and tendon lengths, and the length polynomial (hence moment arms), times
@@ -229,7 +257,8 @@ class MuscleSet:
             pennation_at_optimal=self.pennation_at_optimal,
             max_contraction_velocity=self.max_contraction_velocity,
             polynomials=polys, coordinate_centre=self.coordinate_centre, coordinate_scale=self.coordinate_scale,
-            fit_report=report, muscle_classes=self.muscle_classes, source=self.source, path_bodies=self.path_bodies)
+            fit_report=report, muscle_classes=self.muscle_classes, source=self.source, path_bodies=self.path_bodies,
+            curve_properties=self.curve_properties)
 
     def length_factors_from_segment_scales(self, segment_scales: dict[str, float]) -> np.ndarray:
         """(n_muscles,) musculotendon length factors for ``scaled``: per muscle the path-length-weighted mean of
@@ -255,7 +284,7 @@ class MuscleSet:
         muscles = []
         for i, n in enumerate(self.names):
             p = self.polynomials[i]
-            muscles.append({
+            entry = {
                 "name": n,
                 "class": self.muscle_classes[i] if self.muscle_classes else "",
                 **{k: float(getattr(self, k)[i]) for k in PARAMETERS},
@@ -265,7 +294,11 @@ class MuscleSet:
                 "coefficients": [float(c) for c in p.coefficients],
                 "fit": {k: (float(v) if isinstance(v, (float, np.floating)) else v)
                         for k, v in self.fit_report.get(n, {}).items()},
-            })
+            }
+            if self.curve_properties:  # left out when unknown, so from_dict tells unknown from "none stored"
+                entry["curves"] = {c: {k: float(v) for k, v in props.items()}
+                                   for c, props in self.curve_properties[i].items()}
+            muscles.append(entry)
         return {
             "format": "takeoff.muscles/1",
             "units": "SI (N, m, rad); max_contraction_velocity in optimal fibre lengths per second",
@@ -299,7 +332,9 @@ class MuscleSet:
                 fit_report={mu["name"]: dict(mu.get("fit", {})) for mu in ms},
                 muscle_classes=tuple(mu.get("class", "") for mu in ms), source=d.get("source", ""),
                 path_bodies=tuple(dict(mu.get("path_bodies", {})) for mu in ms)
-                if any(mu.get("path_bodies") for mu in ms) else ())
+                if any(mu.get("path_bodies") for mu in ms) else (),
+                curve_properties=tuple(mu.get("curves") or {} for mu in ms)
+                if any("curves" in mu for mu in ms) else ())
         except (KeyError, TypeError, ValueError) as e:
             raise ModelError(f"malformed muscle data ({type(e).__name__}: {e}); expected the layout of "
                              f"MuscleSet.to_dict()") from None

@@ -274,7 +274,9 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
     for the fit report). degree: highest total polynomial degree tried for paths over three or more coordinates
     (+7 over one, +3 over two; the best held-out one is kept per muscle).
     cache_dir: optional folder where sampled path data are stored and reused (keyed by file content and
-    settings). A model without muscles gives an empty MuscleSet.
+    settings). A model without muscles gives an empty MuscleSet. ``curve_properties`` holds, per muscle, the
+    Millard 2012 curve properties (ActiveForceLengthCurve, ForceVelocityCurve, FiberForceLengthCurve) the file
+    declares ({} for muscles without them), so static optimisation need not find the .osim again.
     """
     geo = OsimGeometry(osim_path, coordinate_names)
     if muscle_names is None:
@@ -335,6 +337,7 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
                 "moment_arm_source": "computeMomentArm" if use_solver[a] else "-dl/dq (central differences)",
                 "n_train": f.n_train, "n_test": f.n_test}
     mus = [geo.muscles[i] for i in idx]
+    curve_props = _curve_properties(geo.path)
     return MuscleSet(
         names=tuple(m.getName() for m in mus), coordinate_names=tuple(coords),
         max_isometric_force=[m.getMaxIsometricForce() for m in mus],
@@ -344,7 +347,20 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
         max_contraction_velocity=[m.getMaxContractionVelocity() for m in mus],
         polynomials=tuple(polys), coordinate_centre=centre, coordinate_scale=scale, fit_report=report,
         muscle_classes=tuple(m.getConcreteClassName() for m in mus), source=str(geo.path),
-        path_bodies=tuple(geo.path_bodies(i) for i in idx))
+        path_bodies=tuple(geo.path_bodies(i) for i in idx),
+        curve_properties=tuple(curve_props.get(m.getName(), {}) for m in mus))
+
+
+def _curve_properties(osim_path: Path) -> dict[str, dict[str, dict[str, float]]]:
+    """Muscle name -> the Millard curve properties the .osim declares (``read_osim_curve_properties``: plain
+    XML, the file OpenSim has just loaded); ModelError naming the file when it cannot be read."""
+    from takeoff.muscles.millard import read_osim_curve_properties
+
+    try:
+        return read_osim_curve_properties(osim_path)
+    except Exception as exc:  # XML or number parse errors
+        raise ModelError(f"cannot read the muscle curve properties ({type(exc).__name__}: {exc})", osim_path) \
+            from None
 
 
 def _max_degree(n_vars: int, degree: int) -> int:

@@ -12,8 +12,9 @@ MAP is an OpenSim ExternalLoads .xml (each ExternalForce is applied to its appli
 
 --curves: De Groote et al. (2016) muscle curves (default), OpenSim's Millard 2012 curves, or 'model' (Millard when
 every muscle of the model is a Millard2012EquilibriumMuscle / Millard2012AccelerationMuscle, else De Groote).
-Millard curve properties come from the .osim the muscles were imported from when it is still there (else
-OpenSim's defaults), or from --curve-properties (an .osim, or 'defaults').
+Millard curve properties are those stored with the model (``takeoff model import`` keeps each muscle's), or, for
+a model imported without them, those of the .osim the muscles were imported from when it is still there (else
+OpenSim's defaults); --curve-properties (an .osim, or 'defaults') overrides both.
 """
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ def register(subparsers) -> None:
     p.add_argument("--curves", choices=("degroote", "millard", "model"), default="degroote",
                    help="muscle curves: De Groote 2016, Millard 2012 (OpenSim), or what the model's muscles use")
     p.add_argument("--curve-properties", default=None,
-                   help="Millard curve properties: an .osim or 'defaults' (default: the model's source .osim)")
+                   help="Millard curve properties: an .osim or 'defaults' (default: those stored with the "
+                        "model, else its source .osim)")
     p.set_defaults(func=run_so)
 
 
@@ -206,7 +208,8 @@ def _run(args) -> int:
     files = write_so_outputs(result, out, args.summary_json)
     if "not found" in result.settings["curves"]:
         print("warning: the .osim the muscles were imported from was not found; the Millard curves use OpenSim's "
-              "default curve properties (give the .osim with --curve-properties)", file=sys.stderr)
+              "default curve properties (give the .osim with --curve-properties, or re-import the model: takeoff "
+              "model import stores them with it)", file=sys.stderr)
     s = result.summary()
     print(f"static optimisation: {s['frames']} frames, {s['muscles']} muscles, {s['mean_solve_ms']:.2f} ms/frame "
           f"({args.solver}); curves: {result.settings['curves']}; wrote {', '.join(p.name for p in files.values())} "

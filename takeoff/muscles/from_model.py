@@ -93,9 +93,11 @@ def model_curves(muscle_set) -> str:
 def millard_curve_properties(muscle_set, source=None, model_path=None):
     """(per-muscle Millard curve properties or None, where they came from) for ``muscle_set``.
 
-    source: None reads the .osim the muscles were imported from (``muscle_set.source``, a relative path taken
-    from the working folder or else from the folder of ``model_path``, the model file) when it is still there,
-    else uses OpenSim's default curve properties; 'defaults' forces the defaults; a path reads that .osim.
+    source: None uses the properties stored with the model (``muscle_set.curve_properties``, filled when the
+    muscles were imported) or, for a set imported without them, reads the .osim the muscles were imported from
+    (``muscle_set.source``, a relative path taken from the working folder or else from the folder of
+    ``model_path``, the model file) when it is still there, else uses OpenSim's default curve properties;
+    'defaults' forces the defaults; a path reads that .osim.
     """
     from pathlib import Path
 
@@ -103,6 +105,11 @@ def millard_curve_properties(muscle_set, source=None, model_path=None):
 
     if source == "defaults":
         return None, "OpenSim defaults"
+    stored = tuple(getattr(muscle_set, "curve_properties", ()) or ())
+    if source is None and stored:
+        missing = sum(1 for props in stored if not props)
+        note = f"; OpenSim defaults for {missing} muscle(s) without stored ones" if missing else ""
+        return list(stored), f"stored with the model{note}"
     path = Path(source if source is not None else (getattr(muscle_set, "source", "") or ""))
     if source is None and path.name and not path.is_absolute() and not path.is_file() and model_path:
         path = Path(model_path).parent / path

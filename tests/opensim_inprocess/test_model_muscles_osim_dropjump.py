@@ -61,6 +61,25 @@ def test_spanned_coordinates_and_parameters(checked):
         assert ms.fit_report[n]["n_test"] > 50 and np.isfinite(ms.fit_report[n]["length_rms"])
 
 
+def test_curve_properties_stored_with_the_muscles(checked, shared_dir):
+    """The imported set carries each Millard muscle's curve properties (non-default on this model), as
+    read_osim_curve_properties reads them, through the JSON form too: static optimisation needs no .osim."""
+    from takeoff.model.muscles import MuscleSet
+    from takeoff.muscles.millard import ACTIVE_FORCE_LENGTH, read_osim_curve_properties
+
+    ms, _ = checked
+    props = read_osim_curve_properties(shared_dir / MODEL)
+    assert len(ms.curve_properties) == len(ms.names)
+    assert ms.curve_properties == tuple(props[n] for n in ms.names)
+    vaslat = ms.curve_properties[ms.index("vaslat_r")]
+    assert set(vaslat) == {"ActiveForceLengthCurve", "ForceVelocityCurve", "FiberForceLengthCurve"}
+    assert vaslat["ActiveForceLengthCurve"] == pytest.approx(dict(
+        min_norm_active_fiber_length=0.25, transition_norm_fiber_length=0.77, max_norm_active_fiber_length=1.9,
+        shallow_ascending_slope=0.75, minimum_value=0.0))
+    assert vaslat["ActiveForceLengthCurve"] != pytest.approx(ACTIVE_FORCE_LENGTH)
+    assert MuscleSet.from_dict(ms.to_dict()).curve_properties == ms.curve_properties
+
+
 def test_bad_inputs_name_the_problem(shared_dir, tmp_path):
     from takeoff.errors import InputError, ModelError
     from takeoff.model.osim_muscles import import_muscles
