@@ -105,3 +105,21 @@ def test_derivatives_nan_frames_and_bad_time():
         sample_rate(np.array([0, 0.01, 0.05, 0.06]))
     with pytest.raises(ValueError, match="frames"):
         derivatives(np.zeros(5), np.arange(6) * 0.01, None)
+
+
+def test_derivatives_break_keeps_a_velocity_kink():
+    """A ramp that stops at frame b (velocity jumps to 0, as joint motion at the release): one low-pass over
+    the whole series rounds the corner; a break at b filters each side alone. Breaks closer than
+    MIN_FILTER_SEGMENT frames to an end are ignored."""
+    from takeoff.kinematics.filtering import MIN_FILTER_SEGMENT
+
+    t = np.arange(60) / 120.0
+    b = 40
+    q = np.minimum(np.arange(60), b) * 0.02
+    whole = derivatives(q, t, 6.0)[0]
+    split = derivatives(q, t, 6.0, breaks=(b,))[0]
+    near = slice(b - 3, b + 4)
+    assert np.max(np.abs(whole - q)[near]) > 0.015     # 0.4 frame of the ramp
+    assert np.max(np.abs(split - q)[near]) < 0.35 * np.max(np.abs(whole - q)[near])   # 0.28: edge transient
+    np.testing.assert_array_equal(derivatives(q, t, 6.0, breaks=(len(q) - MIN_FILTER_SEGMENT + 1,))[0], whole)
+    np.testing.assert_array_equal(derivatives(q, t, 6.0, breaks=(0, len(q)))[0], whole)

@@ -106,3 +106,36 @@ def test_fit_athlete_scales_and_fits(case):
     assert fa.segment_scales["femur_r"][0] == fa.segment_scales["femur_l"][0]
     plain = inverse_kinematics(model, noisy, names, skeleton="halpe26")
     assert _err(model, fa.ik.q, q) < 0.8 * _err(model, plain.q, q)
+
+
+def test_penalty_scale_lets_the_motion_kink_at_release(case):
+    """A push that stops dead (hip and knee extension at full speed, then held: the joint velocity jumps at
+    frame K, as at the release from the table), seen without noise: smoothing across K rounds the corner;
+    relaxing the penalty within 2 frames of K follows it. A scale of ones is the default smoothing."""
+    model, _, names, _, _ = case
+    n, K = 36, 24
+    s = np.minimum(np.arange(n) / K, 1.0)                           # velocity 1/K per frame, then 0
+    q = np.tile(model.default_q, (n, 1))
+    idx = model.coordinate_index
+    q[:, idx("pelvis_tx")] = 7.0 * np.linspace(0, 0.3, n)
+    q[:, idx("pelvis_ty")] = 0.8
+    for side in "rl":
+        q[:, idx(f"hip_flexion_{side}")] = 1.6 - 1.2 * s
+        q[:, idx(f"knee_angle_{side}")] = 1.2 - 0.9 * s
+    data = model.create_data()
+    pts = np.stack([site_positions(model, data, qi, [f"halpe26:{k}" for k in names]) for qi in q])
+    ik = inverse_kinematics(model, pts, names, skeleton="halpe26", q0=q[0])
+    near = slice(K - 3, K + 4)
+    plain = smooth_inverse_kinematics(model, pts, names, ik, RATE, skeleton="halpe26")
+    ones = smooth_inverse_kinematics(model, pts, names, ik, RATE, skeleton="halpe26", penalty_scale=np.ones(n))
+    np.testing.assert_allclose(ones.q, plain.q, atol=1e-12)
+    scale = np.ones(n)
+    scale[K - 2:K + 3] = 0.01
+    kinked = smooth_inverse_kinematics(model, pts, names, ik, RATE, skeleton="halpe26", penalty_scale=scale)
+    e_plain, e_kinked = _err(model, plain.q[near], q[near]), _err(model, kinked.q[near], q[near])
+    assert e_plain > 0.3                    # the corner is rounded by a visible amount ...
+    assert e_kinked < 0.5 * e_plain         # ... and mostly kept with the relaxed penalty
+    with pytest.raises(InputError, match="penalty_scale"):
+        smooth_inverse_kinematics(model, pts, names, ik, RATE, skeleton="halpe26", penalty_scale=np.ones(n - 1))
+    with pytest.raises(InputError, match="penalty_scale"):
+        smooth_inverse_kinematics(model, pts, names, ik, RATE, skeleton="halpe26", penalty_scale=-scale)

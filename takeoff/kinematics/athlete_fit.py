@@ -42,12 +42,15 @@ class AthleteFit:
 
 def fit_athlete(base_model, height_m: float, mass_kg: float, points: np.ndarray, names, weights: np.ndarray,
                 rate: float, skeleton: str, smoothing_hz: float | None = DEFAULT_SMOOTHING_HZ,
-                anisotropic: bool = True, passes: int = 1, symmetric: bool = False) -> AthleteFit:
+                anisotropic: bool = True, passes: int = 1, symmetric: bool = False,
+                penalty_scale=None) -> AthleteFit:
     """Scale ``base_model`` to the athlete and solve IK for ``points`` (n, k, 3) m named ``names`` with
     ``weights`` (n, k) at ``rate`` frames/s (module doc). smoothing_hz: None for per-frame IK only;
     anisotropic: estimate and use the point noise covariance; passes: 1 = default-pose scaling only, 2 = then
-    pose-aware rescaling; symmetric: pool right and left segment factors. Raises InputError / ModelError as
-    ``inverse_kinematics`` does."""
+    pose-aware rescaling; symmetric: pool right and left segment factors. penalty_scale: for the smoothing,
+    the factor on the second-difference penalty per frame (n,), or a callable (model, per-frame q (n, nq)) ->
+    (n,) or None, e.g. to let the joint accelerations change abruptly at an event found in the per-frame IK
+    (``smooth_inverse_kinematics``). Raises InputError / ModelError as ``inverse_kinematics`` does."""
     from takeoff.model.scaling import scale_model, segment_scales_from_keypoints
 
     names = list(names)
@@ -62,8 +65,9 @@ def fit_athlete(base_model, height_m: float, mass_kg: float, points: np.ndarray,
         raw = inverse_kinematics(model, points, names, weights, skeleton=skeleton, noise_cov=cov)
         ik = raw
         if smoothing_hz is not None:
+            scale = penalty_scale(model, raw.q) if callable(penalty_scale) else penalty_scale
             ik = smooth_inverse_kinematics(model, points, names, raw, rate, weights, smoothing_hz,
-                                           skeleton=skeleton, noise_cov=cov)
+                                           skeleton=skeleton, noise_cov=cov, penalty_scale=scale)
         return ik, raw
 
     seg = segment_scales_from_keypoints(base_model, points, names, skeleton, symmetric=symmetric)

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.interpolate import make_interp_spline
 from scipy.signal import butter, filtfilt
@@ -35,7 +37,9 @@ def sample_rate(time: np.ndarray) -> float:
     return 1.0 / med
 
 
+@lru_cache(maxsize=1024)   # Winter's residual analysis designs the same filters for every coordinate
 def _design(rate: float, cutoff: float, order: int):
+    """(b, a) of one pass (read-only arrays: they are shared through the cache)."""
     if order % 2 or order < 2:
         raise ValueError(f"zero-lag order must be even (two passes), got {order}")
     passes_order = order // 2
@@ -47,7 +51,10 @@ def _design(rate: float, cutoff: float, order: int):
     if not 0 < wn < 1:
         raise ValueError(f"cutoff {cutoff:g} Hz is out of range for {rate:g} Hz sampling "
                          f"(must be below about {0.8 * rate / 2 * correction:.3g} Hz)")
-    return butter(passes_order, wn, btype="low")
+    b, a = butter(passes_order, wn, btype="low")
+    b.setflags(write=False)
+    a.setflags(write=False)
+    return b, a
 
 
 def lowpass(x: np.ndarray, rate: float, cutoff: float, order: int = 4) -> np.ndarray:
@@ -135,7 +142,10 @@ def optimal_cutoff(data: np.ndarray, rate: float, cutoffs: np.ndarray | None = N
     return float(np.median(picks))
 
 
-def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: int = 4
+MIN_FILTER_SEGMENT = 8  # frames: the shortest piece ``derivatives`` low-passes on its own
+
+
+def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: int = 4, breaks=()
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Filtered q and its first two time derivatives, consistent with one filter.
 
@@ -143,13 +153,24 @@ def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: in
     Returns (q_f, qd, qdd) with q's shape, units per s and per s². q is low-passed (zero-lag Butterworth) and
     a quintic interpolating spline through the filtered samples is differentiated analytically. NaN frames
     split the series into segments handled separately (NaN stays NaN; segments < 6 samples give NaN rates).
+    breaks: frame indices where the low-pass starts a new segment (e.g. the first flight frame: the filter
+    does not smear the end of the push into the flight); ignored where a piece would be shorter than
+    ``MIN_FILTER_SEGMENT`` frames. The spline still runs through all samples.
     """
     q = np.asarray(q, dtype=float)
     time = np.asarray(time, dtype=float)
     if q.shape[0] != time.shape[0]:
         raise ValueError(f"q has {q.shape[0]} frames but time has {time.shape[0]}")
     rate = sample_rate(time)
-    q_f = lowpass(q, rate, cutoff, order) if cutoff is not None else q.copy()
+    q_f = q.copy()
+    if cutoff is not None:
+        edges = [0]
+        for b in sorted({int(b) for b in breaks}):
+            if b - edges[-1] >= MIN_FILTER_SEGMENT and len(q) - b >= MIN_FILTER_SEGMENT:
+                edges.append(b)   # shorter pieces would be filtered by their padding alone: no break there
+        edges.append(len(q))
+        for a, b in zip(edges[:-1], edges[1:]):
+            q_f[a:b] = lowpass(q[a:b], rate, cutoff, order)
     flat = q_f.reshape(q.shape[0], -1)
     qd = np.full_like(flat, np.nan)
     qdd = np.full_like(flat, np.nan)

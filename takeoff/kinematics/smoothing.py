@@ -45,9 +45,12 @@ def _second_difference_t(Y: np.ndarray, n: int) -> np.ndarray:
 
 
 def smooth_segment(solver: IKSolver, P: np.ndarray, W: np.ndarray, Q0: np.ndarray, cutoff_hz: float, rate: float,
-                   max_iter: int = 8, rtol: float = 1e-6) -> tuple[np.ndarray, int]:
+                   max_iter: int = 8, rtol: float = 1e-6, row_scale: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, int]:
     """Smoothed IK of one run of frames. P (n, k, 3) m measured points (NaN: missing), W (n, k) weights,
-    Q0 (n, nq) start (the per-frame solution). Returns (Q (n, nq), iterations)."""
+    Q0 (n, nq) start (the per-frame solution); row_scale (n - 2,): factor on the penalty of the second
+    difference centred on each inner frame (default 1; < 1 allows a kink there). Returns (Q (n, nq),
+    iterations)."""
     kin = solver.kin
     n = Q0.shape[0]
     present = np.isfinite(P).all(axis=2) & (W > 0)
@@ -75,17 +78,23 @@ def smooth_segment(solver: IKSolver, P: np.ndarray, W: np.ndarray, Q0: np.ndarra
     info = np.median(np.einsum("ta,taj->tj", sw, J ** 2), axis=0)
     c = np.maximum(info, 1e-12) / (2.0 * np.sin(np.pi * cutoff_hz / rate)) ** 4
 
+    rs = (np.ones(n - 2) if row_scale is None else np.asarray(row_scale, dtype=float)).reshape(-1, 1)
+    if rs.shape != (n - 2, 1) or np.any(~(rs >= 0)):
+        raise InputError(f"row_scale must be (n_frames - 2,) = ({n - 2},) and >= 0; got {np.shape(row_scale)}")
+
     def cost(Q, E):
-        return 0.5 * float(np.sum(sw * E ** 2)) + 0.5 * float(np.sum(c * _second_difference(Q[:, mov]) ** 2))
+        return 0.5 * float(np.sum(sw * E ** 2)) + 0.5 * float(np.sum(rs * c * _second_difference(Q[:, mov]) ** 2))
 
     f = cost(Q, E)
     N, u = n * m, 2 * m
-    # D^T D of the second difference: its diagonals at lags 0, 1, 2
-    d0 = np.full(n, 6.0)
-    d0[[0, -1]], d0[[1, -2]] = 1.0, 5.0
-    d1 = np.full(n - 1, -4.0)
-    d1[[0, -1]] = -2.0
-    bands = ((0, d0), (1, d1), (2, np.ones(n - 2)))
+    # D^T S D of the second difference (S = diag(row_scale)): its diagonals at lags 0, 1, 2
+    r = rs[:, 0]
+    d0, d1 = np.zeros(n), np.zeros(n - 1)
+    for a, w in ((0, 1.0), (1, 4.0), (2, 1.0)):
+        d0[a:n - 2 + a] += w * r
+    d1[:n - 2] -= 2.0 * r
+    d1[1:n - 1] -= 2.0 * r
+    bands = ((0, d0), (1, d1), (2, r))
     ii, jj = np.triu_indices(m)
     rows = u - (jj - ii)
     pen = np.zeros((u + 1, N))
@@ -98,7 +107,7 @@ def smooth_segment(solver: IKSolver, P: np.ndarray, W: np.ndarray, Q0: np.ndarra
         X = Q[:, mov]
         JW = np.swapaxes(J * sw[:, :, None], 1, 2)                  # (n, m, 3k)
         H = JW @ J
-        g = ((JW @ E[:, :, None])[:, :, 0] + c * _second_difference_t(_second_difference(X), n)).ravel()
+        g = ((JW @ E[:, :, None])[:, :, 0] + c * _second_difference_t(rs * _second_difference(X), n)).ravel()
         ab = pen.copy()
         for t in range(n):
             ab[rows, t * m + jj] += H[t, ii, jj]
@@ -135,12 +144,15 @@ def smooth_segment(solver: IKSolver, P: np.ndarray, W: np.ndarray, Q0: np.ndarra
 def smooth_inverse_kinematics(model, points: np.ndarray, names, ik: IKResult, rate: float,
                               weights: np.ndarray | None = None, cutoff_hz: float = DEFAULT_SMOOTHING_HZ, *,
                               skeleton: str | None = None, noise_cov: np.ndarray | None = None,
-                              bounds: bool = True, max_iter: int = 8) -> IKResult:
+                              bounds: bool = True, max_iter: int = 8,
+                              penalty_scale: np.ndarray | None = None) -> IKResult:
     """Whole-trial smoothed IK (module doc), started from the per-frame result ``ik`` of
     ``inverse_kinematics`` on the same ``points`` (n, k, 3) m, ``names``, ``weights`` (n, k) and
     ``noise_cov`` (3, 3) m². rate: frames per second; cutoff_hz: the smoothing's -3 dB cutoff for a
     coordinate seen alone (default 15 Hz: light for well-seen coordinates, leave the final low-pass to
-    ``derivatives``). Each run of solved frames (>= 5) is smoothed on its own. Returns a new IKResult (q,
+    ``derivatives``). penalty_scale (n,): factor on the penalty of the second difference centred on each frame
+    (default 1; e.g. < 1 at the release from the table, where the joint accelerations change abruptly). Each
+    run of solved frames (>= 5) is smoothed on its own. Returns a new IKResult (q,
     marker errors, rmse of the smoothed fit; iterations per frame = the run's iterations)."""
     pts = np.asarray(points, dtype=float)
     names = list(names)
@@ -163,12 +175,18 @@ def smooth_inverse_kinematics(model, points: np.ndarray, names, ik: IKResult, ra
         W = np.nan_to_num(weights[:, prob.columns], nan=0.0)
     solver = IKSolver(prob.pin_model, prob.points, prob.lower, prob.upper, prob.free,
                       metric=noise_metric(noise_cov))
+    if penalty_scale is not None:
+        scale = np.asarray(penalty_scale, dtype=float)
+        if scale.shape != (len(pts),) or np.any(~(scale >= 0)):
+            raise InputError(f"penalty_scale must be ({len(pts)},) and >= 0; got shape {scale.shape}")
     t0 = _time.perf_counter()
     Q = ik.q.copy()
     iters = np.zeros(len(Q), dtype=int)
     for s, e in nan_runs(ik.solved):
         if e - s >= 5:
-            Q[s:e], iters[s:e] = smooth_segment(solver, P[s:e], W[s:e], ik.q[s:e], cutoff_hz, rate, max_iter)
+            rows = None if penalty_scale is None else scale[s + 1:e - 1]
+            Q[s:e], iters[s:e] = smooth_segment(solver, P[s:e], W[s:e], ik.q[s:e], cutoff_hz, rate, max_iter,
+                                                row_scale=rows)
     seconds = _time.perf_counter() - t0
     present = ~np.isnan(P).any(axis=2) & (W > 0)
     err = np.full(P.shape[:2], np.nan)

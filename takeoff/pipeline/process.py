@@ -26,6 +26,9 @@ IN_RUN_ACCELERATION_SD = 2.0  # m/s^2: prior that the clip starts in the steady 
 TAKEOFF_JERK_SD = 8.0         # m/s^3/sqrt(s): prior roughness of the normal CoM acceleration on the table (a random
                               # walk: 4.4 m/s^2 SD over a 0.3 s push), against REML, which undersmoothed
 RELEASE_JERK = (0.05, 3.0)    # s, factor: in the last 50 ms before release the force may change 3x faster
+RELEASE_KINK = (0.03, 0.03)   # s, factor: within 30 ms of the release the IK smoothing's acceleration penalty is 3 %
+                              # (the push ends in a few ms: the joint accelerations change abruptly there); chosen
+                              # on seeds 0 and 1 of `takeoff validate --jumps 6`, checked on held-out seed 2
 
 
 @dataclass(frozen=True)
@@ -170,14 +173,27 @@ def trim_triangulation(tri, first: int, last: int):
     return replace(tri, **arrays)
 
 
-def athlete_fit(height_m: float, mass_kg: float, points: np.ndarray, names, weights, fps: float, skeleton: str):
+def athlete_fit(height_m: float, mass_kg: float, points: np.ndarray, names, weights, fps: float, skeleton: str,
+                penalty_scale=None):
     """The default model scaled to the athlete (segments from the 3D keypoints, height/mass for the rest) and
     its inverse kinematics: direction-weighted by the estimated point noise, smoothed over the whole trial
-    (``takeoff.kinematics.fit_athlete``)."""
+    (``takeoff.kinematics.fit_athlete``; penalty_scale as there)."""
     from takeoff.kinematics.athlete_fit import fit_athlete
     from takeoff.model import load_model
 
-    return fit_athlete(load_model(), height_m, mass_kg, points, names, weights, fps, skeleton)
+    return fit_athlete(load_model(), height_m, mass_kg, points, names, weights, fps, skeleton,
+                       penalty_scale=penalty_scale)
+
+
+def release_penalty_scale(n: int, release: int | None, fps: float) -> np.ndarray | None:
+    """(n,) factor on the IK smoothing's acceleration penalty: ``RELEASE_KINK[1]`` within ``RELEASE_KINK[0]`` s
+    of the release frame, 1 elsewhere; None without a release."""
+    if release is None:
+        return None
+    half = int(round(RELEASE_KINK[0] * fps))
+    scale = np.ones(n)
+    scale[max(release - half, 0):release + half + 1] = RELEASE_KINK[1]
+    return scale
 
 
 def picklable_fit(fit):
@@ -278,31 +294,47 @@ def process_jump(job: JumpJob) -> dict:
     weights = point_weights(tri.reprojection_error, conf)
     filled = ~np.isfinite(tri.points).all(axis=2) & np.isfinite(points).all(axis=2)
     weights[filled] = FILLED_POINT_WEIGHT
+    from takeoff.dynamics import TableFrame
+
+    h = session.hill
+    table = TableFrame(inclination=h.table_inclination_rad, edge_x=0.0)
+    given = None if jump.release_frame is None else jump.release_frame - first   # clip frames -> analysed frames
+
+    def cutoff_for(q_per_frame):   # Winter's analysis on the per-frame IK (the smoothed IK would pick ~2x higher)
+        if p.filter_cutoff_hz is not None:
+            return p.filter_cutoff_hz
+        try:
+            return min(optimal_cutoff(q_per_frame, fps), 0.45 * fps / 2)
+        except ValueError:
+            return DEFAULT_CUTOFF_HZ
+
+    def first_release(model, q_per_frame, cutoff):   # the release as the per-frame IK shows it
+        return release_index(model, derivatives(q_per_frame, t, cutoff)[0], t, table, given)
+
+    def release_kink(model, q_per_frame):
+        return release_penalty_scale(n, first_release(model, q_per_frame, cutoff_for(q_per_frame)), fps)
+
     fit = log.run("scaling + inverse kinematics", lambda: cache.run(
-        "athlete_fit", ("fit_athlete-v1", digest(points), digest(weights), spec.height_m, spec.mass_kg, p.skeleton),
-        lambda: picklable_fit(athlete_fit(spec.height_m, spec.mass_kg, points, names, weights, fps, p.skeleton))))
+        "athlete_fit", ("fit_athlete-v2", digest(points), digest(weights), spec.height_m, spec.mass_kg, p.skeleton,
+                        given, RELEASE_KINK, p.filter_cutoff_hz),
+        lambda: picklable_fit(athlete_fit(spec.height_m, spec.mass_kg, points, names, weights, fps, p.skeleton,
+                                          release_kink))))
     fit = restore_fit(fit)
     model, ik = fit.model, fit.ik
-    cutoff = p.filter_cutoff_hz
-    if cutoff is None:   # Winter's analysis on the per-frame IK (the smoothed IK would pick ~2x higher)
-        try:
-            cutoff = min(optimal_cutoff(fit.per_frame.q, fps), 0.45 * fps / 2)
-        except ValueError:
-            cutoff = DEFAULT_CUTOFF_HZ
-    q, qd, qdd = log.run("derivatives", derivatives, ik.q, t, cutoff)
+    cutoff = cutoff_for(fit.per_frame.q)
+    rel0 = first_release(model, fit.per_frame.q, cutoff)
+    # the low-pass runs on the contact and the flight apart: one filter over both would round off the push's end
+    q, qd, qdd = log.run("derivatives", derivatives, ik.q, t, cutoff, breaks=() if rel0 is None else (rel0 + 1,))
 
     import aero_db
 
-    from takeoff.dynamics import TableFrame, detect_contact, estimate_grf
+    from takeoff.dynamics import detect_contact, estimate_grf
     from takeoff.pipeline.aero_stage import aerodynamic_loads
 
-    h = session.hill
     density = h.air_density_kg_m3 or aero_db.air_density(altitude_m=h.altitude_m, temperature_c=h.temperature_c)
     db = aero_db.default_database()
     loads, angles, com_pos, com_vel = log.run("aerodynamics", aerodynamic_loads, model, q, qd, db, spec.height_m,
                                               density, h.wind_m_s)
-    table = TableFrame(inclination=h.table_inclination_rad, edge_x=0.0)
-    given = None if jump.release_frame is None else jump.release_frame - first   # clip frames -> analysed frames
     if given is not None:
         contact = np.repeat((np.arange(n) <= given)[:, None], 2, axis=1)
     else:
