@@ -126,6 +126,14 @@ def main() -> int:
             if c in spanned and small[:, j].any():
                 per.append(f"{c} {err[small[:, j], j].max():.3f}")
         print("  per coordinate, max |muscles - tau| N·m over frames with |reserve| < 1: " + ", ".join(per))
+        over = [(t, c) for j, c in enumerate(r.reserves.names) if c in spanned
+                for t in np.flatnonzero(small[:, j] & (err[:, j] >= 0.1))]
+        names = list(r.activations.names)
+        saturated = sum(any(names[i] in r.frames_at_upper_bound.get(int(t), ())
+                            for i in np.flatnonzero(r.torque_contributions[c].values[t] != 0.0)) for t, c in over)
+        print(f"  of the {len(over)} frame-coordinates with |muscles - tau| >= 0.1 N·m and |reserve| < 1 N·m, "
+              f"{saturated} have a muscle spanning the coordinate at full activation (the reserve makes up "
+              f"what the muscles cannot)")
         peaks = {c: float(np.abs(r.reserves[c]).max()) for c in spanned if np.abs(r.reserves[c]).max() > 1.0}
         print(f"  reserves > 1 N·m: {len({d['frame'] for d in r.reserve_report})} frames; peaks "
               + ", ".join(f"{c} {v:.1f}" for c, v in sorted(peaks.items(), key=lambda x: -x[1])))
