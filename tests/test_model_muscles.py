@@ -247,6 +247,10 @@ def test_single_pose_plan_matches_batch_plan_on_default_model():
             np.testing.assert_allclose(a1, arms[i], rtol=0, atol=1e-12)
             np.testing.assert_array_equal(lc1, l1)
             np.testing.assert_allclose(p1, pairs[i], rtol=0, atol=1e-12)
+            l2, a2 = muscles.evaluate(q[i:i + 1])               # a (1, n_coordinates) batch takes the same path
+            assert l2.shape == (1,) + l1.shape and a2.shape == (1,) + a1.shape
+            np.testing.assert_array_equal(l2[0], l1)
+            np.testing.assert_array_equal(muscles.evaluate_compact(q[i:i + 1])[1][0], p1)
 
 
 VASLAT_CURVES = {"ActiveForceLengthCurve": {"min_norm_active_fiber_length": 0.25, "minimum_value": 0.0},

@@ -139,12 +139,13 @@ class MuscleSet:
             raise InputError(f"MuscleSet.evaluate: expected q of shape (n, {len(self.coordinate_names)}) "
                              f"({', '.join(self.coordinate_names)}), found {q.shape}")
         n, m, c = len(q2), len(self.names), len(self.coordinate_names)
-        if single:
+        if n == 1:   # one pose: the single-pose plan (NumPy call overhead, not arithmetic, dominates here)
             plan1 = self._single()
-            out = plan1.outputs(q)
+            out = plan1.outputs(q2[0])
             arms1 = np.zeros(m * c)
             arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
-            return out[plan1.length_pos], arms1.reshape(m, c)
+            lengths1, arms1 = out[plan1.length_pos], arms1.reshape(m, c)
+            return (lengths1, arms1) if single else (lengths1[None], arms1[None])
         plan = self._plan  # type: ignore[attr-defined]
         lengths_t = np.empty((m, n))  # pose axis last: results are copied as whole rows
         arms_t = np.zeros((m * c, n))
@@ -170,10 +171,11 @@ class MuscleSet:
         if q2.ndim != 2 or q2.shape[1] != len(self.coordinate_names):
             raise InputError(f"MuscleSet.evaluate_compact: expected q of shape (n, {len(self.coordinate_names)}), "
                              f"found {q.shape}")
-        if q.ndim == 1:
+        if len(q2) == 1:
             plan1 = self._single()
-            out = plan1.outputs(q)
-            return out[plan1.length_pos], out[plan1.ma_src]
+            out = plan1.outputs(q2[0])
+            lengths1, pairs1 = out[plan1.length_pos], out[plan1.ma_src]
+            return (lengths1, pairs1) if q.ndim == 1 else (lengths1[None], pairs1[None])
         plan = self._plan  # type: ignore[attr-defined]
         lengths = np.empty((len(q2), len(self.names)))
         pairs = np.empty((len(q2), len(plan.ma_src)))
