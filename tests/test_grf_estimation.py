@@ -147,3 +147,37 @@ def test_com_consistent_kinematics_makes_the_grf_follow_the_filtered_com():
     np.testing.assert_allclose(est.total_force(), model.mass * (target - model.gravity), atol=1e-6)
     with pytest.raises(InputError, match="positive"):
         com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=-1.0)
+
+
+def test_table_centre_of_pressure_balances_the_pitch_moment():
+    """Holding still on a level table, the GRF must pass under the centre of mass: cop='balance' moves both
+    feet's forces along the table to the CoM's x (the pitch residual vanishes), cop='met2' leaves the residual
+    N * (x_com - x_met2); cop_range clips the shift; the free variant has no such option."""
+    from takeoff.dynamics.grf_estimation import contact_points
+    from takeoff.model import com
+
+    model = toy_model()
+    t, q, qd, qdd = toy_motion(model, n=12, seed=6)
+    q[:] = np.median(q, axis=0)
+    zero = np.zeros_like(q)
+    table = TableFrame()
+    contact = np.ones((12, 2), bool)
+    bal = estimate_grf(model, q, zero, zero, t, table=table, contact=contact, tol=1e-9)
+    met = estimate_grf(model, q, zero, zero, t, table=table, contact=contact, tol=1e-9, cop="met2")
+    x_com = com(model, q[0], model.create_data())[0]
+    x_met2 = contact_points(model, q[:1], names=("met2",))[0, :, 0, 0]
+    assert abs(x_com - x_met2.mean()) > 0.01                     # the test means something
+    fy = [fl.force[:, 1] for fl in bal.grf.values()]
+    x_cop = sum(f * fl.point[:, 0] for f, fl in zip(fy, bal.grf.values())) / sum(fy)   # both feet together
+    np.testing.assert_allclose(x_cop, x_com, atol=1e-6)
+    for side, fl in bal.grf.items():
+        np.testing.assert_array_equal(fl.force, met.grf[side].force)
+        np.testing.assert_allclose(fl.point[:, 0] - met.grf[side].point[:, 0], x_com - x_met2.mean(), atol=1e-6)
+    assert bal.residual_rms["Mz"] < 1e-6
+    weight = model.mass * 9.80665
+    assert abs(met.residual_rms["Mz"] - weight * abs(x_com - x_met2.mean())) < 1e-3 * weight
+    clipped = estimate_grf(model, q, zero, zero, t, table=table, contact=contact, cop_range=(-0.001, 0.001))
+    shift = clipped.grf["right"].point[:, 0] - met.grf["right"].point[:, 0]
+    np.testing.assert_allclose(np.abs(shift), 0.001, atol=1e-12)
+    with pytest.raises(InputError, match="cop"):
+        estimate_grf(model, q, zero, zero, t, contact=contact, cop="balance")

@@ -10,7 +10,13 @@ frames is < ``tol`` (0.001 N / N·m).
 - ``variant 'free'`` (``table=None``): force and free moment are both iterated (6 components).
 - ``table variant`` (``table`` given): only the component normal to the table is iterated; the component along
   the table is friction ``-mu N`` opposing the foot's sliding direction, the lateral force and the moments are
-  zero. The residuals that remain (along, lateral, moments) are reported.
+  zero. The residuals that remain (along, lateral, moments) are reported. With ``cop='balance'`` (the default
+  there) the force is then moved along the table, the same distance for both feet, to the centre of pressure
+  that balances the pitch moment (a force along the table normal at a point shifted by d along it adds
+  d * N about the lateral axis and nothing else, so one shift d = M_pitch / N is exact): the skis carry the load
+  anywhere along their length, and a fixed point at the 2nd metatarsal head puts the ankle, knee and hip
+  moments off by N times the distance to the true CoP. ``cop_range`` bounds d (m, from the met2 head; the ski
+  length), frames with N below ``cop_min_normal`` (N) keep d = 0. ``cop='met2'`` leaves the force there.
 - ``method='lstsq'`` solves the balance the iteration drives to zero, for all frames in one step: the residual
   is affine in the GRF unknowns x (R = R0 - B x, B a rigid wrench transfer), so x = lstsq(K B, K R0), K the
   iteration's split. Shown equal to the iteration in tests/test_grf_estimation.py.
@@ -37,7 +43,7 @@ SIDES = ("right", "left")
 @dataclass
 class GRFEstimate:
     """GRF estimated from kinematics. grf: 'right'/'left' -> FootLoad (world frame, point = 2nd metatarsal
-    head, zero outside contact). id_result: inverse dynamics with these GRF (joint moments, residuals left).
+    head, moved along the table to the balancing centre of pressure with cop='balance'; zero outside contact). id_result: inverse dynamics with these GRF (joint moments, residuals left).
     iterations: ID passes used (lstsq: 0). residual_rms: RMS over contact frames of the pelvis residual left
     (Fx..Mz, N / N·m, world axes about the pelvis origin). contact: (n, 2) bool, columns right, left.
     history: mean RMS of the iterated residual components after each pass."""
@@ -271,9 +277,29 @@ def _lstsq(pb: _Problem):
     return force, moment
 
 
+COP_RANGE = (-1.2, 1.2)   # m from the 2nd metatarsal head along the table: about the ski's length either side
+COP_MIN_NORMAL = 50.0     # N: below it (the last instants of contact) the CoP is not moved
+
+
+def _centre_of_pressure(pb: _Problem, grf: dict[str, FootLoad], about: np.ndarray, cop_range, min_normal
+                        ) -> dict[str, FootLoad]:
+    """The feet's forces moved along the table by d = M_pitch / N (same d for both feet, within ``cop_range``)
+    so that the pitch residual ``about`` (n, 6) leaves vanishes; N the total normal force."""
+    tb = pb.table
+    normal = sum(np.nan_to_num(g.force) for g in grf.values()) @ tb.normal                   # (n,)
+    pitch = np.nan_to_num(about[:, 3:]) @ np.cross(tb.along, tb.normal)                       # (n,)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(normal > min_normal, pitch / normal, 0.0)
+    d = np.clip(np.nan_to_num(d), *cop_range)
+    return {side: FootLoad(g.force, g.point + np.where(pb.contact[:, s], d, 0.0)[:, None] * tb.along[None, :],
+                           g.moment) for s, (side, g) in enumerate(grf.items())}
+
+
 def estimate_grf(model, q, qd, qdd, time, method: str = "iterative", table: TableFrame | None = None,
                  mu: float = 0.018, contact=None, body_loads=None, gravity=None, tol: float = 1e-3,
-                 max_iter: int = 50, friction_speed: float = 0.1) -> GRFEstimate:
+                 max_iter: int = 50, friction_speed: float = 0.1, cop: str | None = None,
+                 cop_range: tuple[float, float] = COP_RANGE, cop_min_normal: float = COP_MIN_NORMAL
+                 ) -> GRFEstimate:
     """GRF per foot from kinematics alone.
 
     q, qd, qdd: (n, nq) rad/m (+ rates), model coordinate order; time (n,) s.
@@ -283,9 +309,14 @@ def estimate_grf(model, q, qd, qdd, time, method: str = "iterative", table: Tabl
     contact: (n, 2) bool (right, left), (n,) bool, or None = ``detect_contact`` from the kinematics.
     body_loads: known loads (e.g. aerodynamic BodyPartLoads) included in the balance.
     gravity: (3,) m/s^2 world axes; default table.gravity, else the model's.
+    cop: table variant only: 'balance' (default) moves the force along the table to the centre of pressure
+    that balances the pitch moment, 'met2' keeps it at the 2nd metatarsal heads (module doc).
     """
     if method not in ("iterative", "lstsq"):
         raise InputError(f"unknown GRF estimation method {method!r} (expected 'iterative' or 'lstsq')")
+    cop = cop or ("balance" if table is not None else "met2")
+    if cop not in ("balance", "met2") or (cop == "balance" and table is None):
+        raise InputError(f"cop must be 'balance' (table variant only) or 'met2', got {cop!r}")
     q, qd, qdd = _check_arrays(model, q, qd, qdd)
     time = np.asarray(time, dtype=float)
     if time.shape != (q.shape[0],):
@@ -300,7 +331,10 @@ def estimate_grf(model, q, qd, qdd, time, method: str = "iterative", table: Tabl
         force, moment = _lstsq(pb)
         it, conv, hist = 0, True, []
     grf = pb.loads(force, moment)
-    if method == "lstsq":
+    if method == "lstsq" or cop == "balance":
+        tau, about, origin, _ = pb.run_id(grf)
+    if cop == "balance":
+        grf = _centre_of_pressure(pb, grf, about, cop_range, cop_min_normal)
         tau, about, origin, _ = pb.run_id(grf)
     resid_origin = shift_moment(about, -origin)      # back to about the world origin
     idr = _result(model, tau, resid_origin, origin, pb.root)

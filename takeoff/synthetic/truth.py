@@ -57,8 +57,10 @@ def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoin
     table = TableFrame.from_degrees(motion.spec.table_inclination_deg, edge_x=0.0)
     contact = np.repeat((times <= motion.release_time + 1e-9)[:, None], 2, axis=1)
     body_loads = list(loads.parts.values())
-    est = estimate_grf(model, q, qd, qdd, times, "iterative", table, MU, contact=contact, body_loads=body_loads)
-    grf, id_result = _centre_of_pressure(model, q, qd, qdd, est, table, body_loads)
+    # the skis carry the load anywhere along their length: the true CoP is wherever the motion needs it
+    est = estimate_grf(model, q, qd, qdd, times, "iterative", table, MU, contact=contact, body_loads=body_loads,
+                       cop="balance")
+    grf, id_result = est.grf, est.id_result
     out = {
         "time": times, "q": q, "qd": qd, "qdd": qdd, "coordinate_names": np.array(model.coordinate_names),
         "keypoint_names": np.array(keypoint_names), "points_3d": pts, "com": c, "com_velocity": v,
@@ -87,27 +89,6 @@ def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoin
         out["muscle_names"] = np.array(so.activations.names)
         out["activations"] = so.activations.values
     return out
-
-
-def _centre_of_pressure(model, q, qd, qdd, est, table, body_loads):
-    """Move each foot's force along the table (same shift for both feet) to the centre of pressure that
-    balances the pitch moment the 2nd-metatarsal application leaves, then redo inverse dynamics. The skis
-    carry the load anywhere along their length, so the true CoP is wherever the motion needs it."""
-    from takeoff.dynamics import inverse_dynamics
-    from takeoff.results import FootLoad
-
-    fy = sum(est.grf[s].force[:, 1] for s in ("right", "left"))
-    mz = est.id_result.pelvis_residual_moment[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        shift = np.where(fy > 50.0, mz / fy, 0.0)   # residual = what the loads lack: d x F must supply it
-    shift = np.clip(np.nan_to_num(shift), -1.2, 1.2)
-    grf = {}
-    for side in ("right", "left"):
-        g = est.grf[side]
-        point = g.point.copy()
-        point[:, 0] += shift
-        grf[side] = FootLoad(g.force, point, g.moment)
-    return grf, inverse_dynamics(model, q, qd, qdd, grf, body_loads, gravity=table.gravity)
 
 
 def _truth_activations(model, q, qd, id_result):
