@@ -63,6 +63,32 @@ def test_recovers_known_motion_from_keypoint_sites(model, skeleton):
     assert np.all(res.q[:, clamped] >= lo[clamped] - 1e-9) and np.all(res.q[:, clamped] <= hi[clamped] + 1e-9)
 
 
+def test_in_run_arms_held_straight_are_found_in_their_rotation_basin(model):
+    """The synthetic in-run arm pose (arms along the body, elbows nearly straight, humerus rotated +86 deg):
+    from the default start the humerus rotation converged to the opposite bound (a 5 mm keypoint misfit that
+    tilted the pelvis by 2.5 deg); the first frame's restarts of the rotation find the true basin."""
+    q = np.tile(model.default_q, (4, 1))
+    idx = model.coordinate_index
+    q[:, idx("pelvis_tilt")] = -0.9
+    for side in "rl":
+        q[:, idx(f"hip_flexion_{side}")] = 1.95
+        q[:, idx(f"knee_angle_{side}")] = 1.83
+        q[:, idx(f"ankle_angle_{side}")] = 0.49
+        q[:, idx(f"arm_flex_{side}")] = np.radians(10.0)
+        q[:, idx(f"arm_add_{side}")] = np.radians(-14.0)
+        q[:, idx(f"arm_rot_{side}")] = np.radians(86.0)
+        q[:, idx(f"elbow_flex_{side}")] = np.radians(10.0)
+    names = list(model.site_names("halpe26"))
+    data = model.create_data()
+    pts = np.stack([site_positions(model, data, qi, [f"halpe26:{n}" for n in names]) for qi in q])
+    res = inverse_kinematics(model, pts, names, skeleton="halpe26")
+    assert np.max(res.rmse) < 1e-4
+    for c in ("pelvis_tilt", "hip_flexion_r", "hip_flexion_l"):
+        assert abs(res.q[0, idx(c)] - q[0, idx(c)]) < 2e-3, c
+    for c in ("arm_rot_r", "arm_rot_l"):   # the basin (the other one is at -90 deg); within it the rotation of
+        assert abs(res.q[0, idx(c)] - q[0, idx(c)]) < 0.15, c   # a 10-deg elbow stays weakly seen
+
+
 def test_real_pose2sim_keypoints(model, demo_points):
     pts, names, tri = demo_points
     conf_w = np.where(np.isfinite(tri.reprojection_error), 1.0 / (1.0 + (tri.reprojection_error / 10.0) ** 2), 0)

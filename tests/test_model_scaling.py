@@ -88,3 +88,23 @@ def test_pose_aware_segment_scales_recover_a_uniform_scale():
     assert np.isclose(sym["femur_r"][0], 0.5 * (one["femur_r"][0] + one["femur_l"][0]))
     with pytest.raises(InputError, match="q must be"):
         segment_scales_from_keypoints(base, pts, names, "halpe26", q=q[:2])
+
+
+def test_noise_covariance_removes_the_lengthening_bias_of_noisy_distances(model):
+    """Two-camera-like noise (12, 10, 25 mm SD) lengthens every measured segment on average (by ~2 % for the
+    foot); with the noise covariance each squared distance is corrected and the factors come back to the
+    truth (1.0 here) within a few per mille."""
+    names = [n for n in model.sites["halpe26"]]
+    ps = point_set(model, [f"halpe26:{n}" for n in names])
+    clean = ps.positions(model, model.create_data(), model.default_q)
+    sd = np.array([0.012, 0.010, 0.025])
+    rng = np.random.default_rng(7)
+    pts = clean[None] + rng.normal(size=(400, len(names), 3)) * sd
+    raw = segment_scales_from_keypoints(model, pts, names, "halpe26")
+    fixed = segment_scales_from_keypoints(model, pts, names, "halpe26", noise_cov=np.diag(sd ** 2))
+    assert set(raw) == set(fixed) and len(raw) >= 8
+    raw_err = np.array([raw[b][0] - 1.0 for b in raw])
+    fixed_err = np.array([fixed[b][0] - 1.0 for b in fixed])
+    assert raw_err.mean() > 0.004                                 # biased long ...
+    assert abs(fixed_err.mean()) < 0.25 * raw_err.mean()          # ... and no longer
+    assert np.abs(fixed_err).max() < 0.015                       # the estimate's own noise (a 0.3 m humerus)

@@ -70,12 +70,14 @@ def fit_athlete(base_model, height_m: float, mass_kg: float, points: np.ndarray,
                                            skeleton=skeleton, noise_cov=cov, penalty_scale=scale)
         return ik, raw
 
-    seg = segment_scales_from_keypoints(base_model, points, names, skeleton, symmetric=symmetric)
+    seg = segment_scales_from_keypoints(base_model, points, names, skeleton, symmetric=symmetric,
+                                        noise_cov=cov)
     model = scale_model(base_model, height_m=height_m, mass_kg=mass_kg, segment_scales=seg)
     ik, raw = solve(model)
     first = ik
     for _ in range(max(passes, 1) - 1):
-        seg = segment_scales_from_keypoints(base_model, points, names, skeleton, q=ik.q, symmetric=symmetric)
+        seg = segment_scales_from_keypoints(base_model, points, names, skeleton, q=ik.q, symmetric=symmetric,
+                                            noise_cov=cov)
         model = scale_model(base_model, height_m=height_m, mass_kg=mass_kg, segment_scales=seg)
         ik, raw = solve(model)
     return AthleteFit(model, ik, cov, seg, raw, first)

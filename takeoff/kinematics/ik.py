@@ -303,7 +303,10 @@ def _initial_pose(solver: IKSolver, target, w, q_default, up, coordinate_names=(
     headings about ``up``; then the full problem is solved from each of those starts, and from the same
     starts with the hips and knees flexed (a crouch: ski jumpers start the clip in the in-run posture, far
     from the standing default), and the lowest-cost solution is kept. A single start can converge to a
-    mirrored or bent-backwards local minimum."""
+    mirrored or bent-backwards local minimum. Then each coordinate of ``AXIAL_STARTS`` (the humerus rotation:
+    with the arms held nearly straight along the body, as in the in-run, a wrong basin costs only millimetres
+    at the wrist but its misfit tilts the trunk and pelvis by degrees) is restarted from each listed value,
+    keeping what lowers the cost."""
     kin = solver.kin
     used = w > 0
     root = solver.free & kin.mask[used].all(axis=0)
@@ -342,10 +345,20 @@ def _initial_pose(solver: IKSolver, target, w, q_default, up, coordinate_names=(
         sol = solver.solve(target, w, fit.q)
         if best is None or sol.cost < best.cost:
             best = sol
+    # axial rotations of nearly straight limbs barely move the keypoints: try the other basins too
+    for i, n in enumerate(coordinate_names):
+        values = next((v for base, v in AXIAL_STARTS.items() if n in (f"{base}_r", f"{base}_l")), ())
+        for v in values:
+            qs = best.q.copy()
+            qs[i] = v
+            sol = solver.solve(target, w, solver.clip(qs))
+            if sol.cost < best.cost:
+                best = sol
     return best.q
 
 
 CROUCH = {"hip_flexion": 1.6, "knee_angle": 1.6, "ankle_angle": 0.4}   # rad: a deep squat / in-run crouch
+AXIAL_STARTS = {"arm_rot": (-1.4, 0.0, 1.4)}   # rad: humerus axial rotation, which a straight arm hardly shows
 
 
 def _crouched(solver: IKSolver, q: np.ndarray, names) -> np.ndarray | None:

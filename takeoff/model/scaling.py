@@ -81,7 +81,7 @@ def _point(table: dict, name: str, skeleton: str):
 
 
 def segment_scales_from_keypoints(model, points_3d: np.ndarray, keypoint_names, skeleton: str, q=None,
-                                  symmetric: bool = False) -> dict[str, np.ndarray]:
+                                  symmetric: bool = False, noise_cov=None) -> dict[str, np.ndarray]:
     """Body -> scale vector (3,) from measured keypoints (n, k, 3) m: median over frames of each segment's
     measured keypoint distance / the same distance between the model's sites. Segments whose pair is missing,
     or whose factor falls outside 0.7..1.4, are left out (they take the height-based factor in ``scale_model``).
@@ -91,7 +91,12 @@ def segment_scales_from_keypoints(model, points_3d: np.ndarray, keypoint_names, 
     pairs whose distance depends on the pose (knee-ankle across the knee's moving centre, mid-hip to
     mid-shoulder across the lumbar joints, heel-toe across the MTP) are compared like with like.
     symmetric: pool the right and left ratios of paired segments (femur, tibia, foot, humerus, radius) into
-    one factor for both sides (an athlete's sides differ far less than the keypoint noise)."""
+    one factor for both sides (an athlete's sides differ far less than the keypoint noise).
+    noise_cov: (3, 3) m² covariance of each point's noise (``takeoff.kinematics.point_noise_covariance``) or
+    None. Noise lengthens measured distances (E|d + e|² = |d|² + tr(2 noise_cov) for two points with
+    independent noise), by 0.5-2 % for thigh to foot lengths with two cameras; with noise_cov the factor is
+    sqrt(mean(measured² - tr(2 noise_cov)) / model²) over the frames (outlier frames, beyond 4 robust SD of
+    the median, left out) instead of the median ratio."""
     from takeoff.model.evaluate import site_positions
 
     pts = np.asarray(points_3d, dtype=float)
@@ -126,8 +131,10 @@ def segment_scales_from_keypoints(model, points_3d: np.ndarray, keypoint_names, 
             dist = np.linalg.norm(pa - pb, axis=-1)
             ref = np.broadcast_to(np.linalg.norm(ma - mb, axis=-1), dist.shape)
             ok = np.isfinite(dist) & np.isfinite(ref) & (ref > 1e-3)
-            if ok.any():
+            if ok.any() and noise_cov is None:
                 ratios.append(float(np.median(dist[ok] / ref[ok])))
+            elif ok.any():
+                ratios.append(_debiased_ratio(dist[ok], ref[ok], 2.0 * float(np.trace(noise_cov))))
         if ratios:
             ratios_of[body] = float(np.median(ratios))
     if symmetric:
@@ -136,6 +143,17 @@ def segment_scales_from_keypoints(model, points_3d: np.ndarray, keypoint_names, 
                 r = 0.5 * (ratios_of[body] + ratios_of[body[:-2] + "_l"])
                 ratios_of[body] = ratios_of[body[:-2] + "_l"] = r
     return {body: np.full(3, r) for body, r in ratios_of.items() if SCALE_LIMITS[0] <= r <= SCALE_LIMITS[1]}
+
+
+def _debiased_ratio(dist: np.ndarray, ref: np.ndarray, noise_var: float) -> float:
+    """Length ratio from measured distances (n,) m and model distances (n,) m with the noise's lengthening
+    ``noise_var`` (m², the variance of the difference of the two points) removed: the robust mean over frames
+    of (dist² - noise_var) / ref², square-rooted."""
+    r2 = (dist ** 2 - noise_var) / ref ** 2
+    med = np.median(r2)
+    spread = 1.4826 * np.median(np.abs(r2 - med))
+    keep = np.abs(r2 - med) <= 4.0 * spread if spread > 0 else np.ones(r2.shape, bool)
+    return float(np.sqrt(max(np.mean(r2[keep]), 0.25 * med)))
 
 
 def _scaled_inertia(inertia: np.ndarray, mass_factor: float, s: np.ndarray) -> np.ndarray:

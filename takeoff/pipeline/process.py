@@ -315,7 +315,7 @@ def process_jump(job: JumpJob) -> dict:
         return release_penalty_scale(n, first_release(model, q_per_frame, cutoff_for(q_per_frame)), fps)
 
     fit = log.run("scaling + inverse kinematics", lambda: cache.run(
-        "athlete_fit", ("fit_athlete-v2", digest(points), digest(weights), spec.height_m, spec.mass_kg, p.skeleton,
+        "athlete_fit", ("fit_athlete-v4", digest(points), digest(weights), spec.height_m, spec.mass_kg, p.skeleton,
                         given, RELEASE_KINK, p.filter_cutoff_hz),
         lambda: picklable_fit(athlete_fit(spec.height_m, spec.mass_kg, points, names, weights, fps, p.skeleton,
                                           release_kink))))
