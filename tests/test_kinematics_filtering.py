@@ -123,3 +123,18 @@ def test_derivatives_break_keeps_a_velocity_kink():
     assert np.max(np.abs(split - q)[near]) < 0.35 * np.max(np.abs(whole - q)[near])   # 0.28: edge transient
     np.testing.assert_array_equal(derivatives(q, t, 6.0, breaks=(len(q) - MIN_FILTER_SEGMENT + 1,))[0], whole)
     np.testing.assert_array_equal(derivatives(q, t, 6.0, breaks=(0, len(q)))[0], whole)
+
+
+def test_derivatives_do_not_ring_at_a_break():
+    """Each piece between breaks gets its own spline: one interpolating spline through the kink where two
+    separately filtered pieces meet would ring (accelerations alternating in sign around the break; at a
+    take-off release that gave lumbar moments of 10^4 N·m). A ramp that stops: both pieces are straight, so
+    the accelerations are ~0 on either side, and the velocity steps from the ramp's slope to 0."""
+    t = np.arange(60) / 120.0
+    b = 40
+    q = np.minimum(np.arange(60), b) * 0.02
+    _, qd, qdd = derivatives(q, t, 6.0, breaks=(b,))
+    # rad/s^2: 7.7 from the filter's edge transients; one spline across the break gave 291 (the velocity step
+    # itself is 2.4 rad/s in 1/120 s)
+    assert np.max(np.abs(qdd)) < 15.0
+    assert np.all(np.abs(qd[b - 10:b] - 2.4) < 0.15) and np.all(np.abs(qd[b:]) < 0.01)

@@ -22,15 +22,31 @@ def validation(tmp_path_factory):
 
 
 def test_validation_errors_stay_at_their_measured_level(validation):
-    """The issue's GRF target (<= 10 % BW RMS, 2 cameras, 2 px; measured 6.9 %) and a regression guard on the
-    joint angles, measured 3.24 deg against a 3 deg target that is not reached yet (see the issue notes)."""
+    """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 6.7 %) and joint angles <= 3 deg
+    (measured 2.91 deg); moments and activations guarded at their measured level (0.86 N·m/kg, 0.21)."""
     (key, e), = validation["jumps"].items()
     assert "error" not in e, e
     assert e["grf_pct_bw"] <= 10.0, e
-    assert e["joint_angles_deg"] <= 3.5, e
+    assert e["joint_angles_deg"] <= 3.0, e
+    assert e["joint_moments_nm_per_kg"] < 1.2, e
+    assert e["activations_rms"] < 0.3, e
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0
     assert abs(e["release_frame_error"]) <= 1
+
+
+def test_no_joint_moment_or_reserve_spikes_around_the_release(validation):
+    """Around the release the low-pass and the splines run on the contact and the flight apart. One spline
+    across that break rang: lumbar moments of +-17 000 N·m and reserves of 16 000 N·m in the frames next to the
+    release (now ~800 N·m and ~40 N·m at most). No coordinate's moment may exceed 20 N·m/kg, no reserve 150 N·m."""
+    from pathlib import Path
+
+    from takeoff.outputs import load_result
+
+    res = load_result(Path(validation["out"]) / "results" / "jumps" / "A01_J1.result.npz")
+    mass = DEMO_ATHLETES[0].mass_kg
+    assert np.nanmax(np.abs(res.joint_moments.values)) / mass < 20.0
+    assert np.nanmax(np.abs(res.reserves.values)) < 150.0
 
 
 def test_outputs_of_a_run(validation):

@@ -153,9 +153,11 @@ def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: in
     Returns (q_f, qd, qdd) with q's shape, units per s and per s². q is low-passed (zero-lag Butterworth) and
     a quintic interpolating spline through the filtered samples is differentiated analytically. NaN frames
     split the series into segments handled separately (NaN stays NaN; segments < 6 samples give NaN rates).
-    breaks: frame indices where the low-pass starts a new segment (e.g. the first flight frame: the filter
-    does not smear the end of the push into the flight); ignored where a piece would be shorter than
-    ``MIN_FILTER_SEGMENT`` frames. The spline still runs through all samples.
+    breaks: frame indices where a new segment starts (e.g. the first flight frame: the filter does not smear
+    the end of the push into the flight, and the rates may jump there as the force does); ignored where a piece
+    would be shorter than ``MIN_FILTER_SEGMENT`` frames. Each piece gets its own low-pass and its own spline:
+    one interpolating spline through the kink where two separately filtered pieces meet rings (accelerations
+    alternating in sign, tens of times their size, for several frames on either side).
     """
     q = np.asarray(q, dtype=float)
     time = np.asarray(time, dtype=float)
@@ -163,26 +165,33 @@ def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: in
         raise ValueError(f"q has {q.shape[0]} frames but time has {time.shape[0]}")
     rate = sample_rate(time)
     q_f = q.copy()
+    edges = [0]
+    for b in sorted({int(b) for b in breaks}):
+        if b - edges[-1] >= MIN_FILTER_SEGMENT and len(q) - b >= MIN_FILTER_SEGMENT:
+            edges.append(b)   # shorter pieces would be filtered by their padding alone: no break there
+    edges.append(len(q))
     if cutoff is not None:
-        edges = [0]
-        for b in sorted({int(b) for b in breaks}):
-            if b - edges[-1] >= MIN_FILTER_SEGMENT and len(q) - b >= MIN_FILTER_SEGMENT:
-                edges.append(b)   # shorter pieces would be filtered by their padding alone: no break there
-        edges.append(len(q))
         for a, b in zip(edges[:-1], edges[1:]):
             q_f[a:b] = lowpass(q[a:b], rate, cutoff, order)
     flat = q_f.reshape(q.shape[0], -1)
     qd = np.full_like(flat, np.nan)
     qdd = np.full_like(flat, np.nan)
+    for a, b in zip(edges[:-1], edges[1:]):
+        _spline_rates(time[a:b], flat[a:b], qd[a:b], qdd[a:b])
+    return q_f, qd.reshape(q.shape), qdd.reshape(q.shape)
+
+
+def _spline_rates(time: np.ndarray, flat: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+    """Fill qd, qdd (n, k) in place with the derivatives of quintic interpolating splines through flat (n, k),
+    one per NaN-free run of >= 6 samples (rows with a NaN split the runs; columns NaN only in some rows are
+    handled one by one)."""
     bad_row = np.isnan(flat).any(axis=1)
-    segments = nan_runs(~bad_row)
-    for s, e in segments:
+    for s, e in nan_runs(~bad_row):
         if e - s < 6:
             continue
         spl = make_interp_spline(time[s:e], flat[s:e], k=5, axis=0)
         qd[s:e] = spl.derivative(1)(time[s:e])
         qdd[s:e] = spl.derivative(2)(time[s:e])
-    # columns NaN only in some rows: handle them one by one
     partial = np.isnan(flat) & ~bad_row[:, None]
     for j in np.flatnonzero(partial.any(axis=0)):
         for s, e in nan_runs(~np.isnan(flat[:, j])):
@@ -190,7 +199,6 @@ def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: in
                 spl = make_interp_spline(time[s:e], flat[s:e, j], k=5)
                 qd[s:e, j] = spl.derivative(1)(time[s:e])
                 qdd[s:e, j] = spl.derivative(2)(time[s:e])
-    return q_f, qd.reshape(q.shape), qdd.reshape(q.shape)
 
 
 def point_noise_covariance(points: np.ndarray, rate: float, cutoff: float = 10.0) -> np.ndarray:
