@@ -79,7 +79,7 @@ def main(argv=None) -> int:
     print(f"{'column':28s} {'RMS diff':>10s} {'peak |ref|':>11s} {'% of peak':>10s}")
     worst = 0.0
     for name in COMPARED + EXTRA:
-        a, b = res.generalized_forces[name][w], ref.column(name)[rows]
+        a, b = res.joint_moments[name][w], ref.column(name)[rows]   # OpenSim ID: each joint's own torque
         rms = float(np.sqrt(np.mean((a - b) ** 2)))
         peak = float(np.max(np.abs(b)))
         pct = 100 * rms / peak

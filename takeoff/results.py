@@ -110,11 +110,14 @@ class JumpResult:
     com_velocity: np.ndarray                  # (n, 3) m/s
     grf: dict[str, FootLoad]                  # "right", "left"
     aero: dict[str, BodyPartLoad]             # body part -> load
-    joint_moments: NamedArray                 # generalised forces, N·m (rotations) / N (translations)
+    joint_moments: NamedArray                 # each coordinate's moment at its own joint (OpenSim ID's convention),
+                                              # N·m (rotations) / N (translations)
     residuals: NamedArray                     # pelvis residual force (N) and moment (N·m), table frame
     activations: NamedArray | None = None     # muscles, 0..1
     muscle_forces: NamedArray | None = None   # N
     reserves: NamedArray | None = None        # reserve actuator torques, N·m
+    generalized_forces: NamedArray | None = None  # what the muscles balance: differs from joint_moments for
+                                              # coordinates driving coupled joints (lumbar spine, patella)
     torque_contributions: dict[str, NamedArray] = field(default_factory=dict)  # coordinate -> per-muscle N·m
     quality: dict[str, Any] = field(default_factory=dict)    # summary figures (reprojection, RMSE, residuals…)
     settings: dict[str, Any] = field(default_factory=dict)   # what the run used (for the log's metadata)

@@ -194,3 +194,24 @@ def test_nan_frames_stay_nan():
     q[2, 3] = np.nan
     res = inverse_dynamics(model, q, qd, qdd)
     assert np.isnan(res.generalized_forces.values[2]).all() and np.isfinite(res.generalized_forces.values[[0, 1, 3]]).all()
+
+
+def test_joint_moments_are_the_own_joint_torques():
+    """``joint_moments`` is each coordinate's torque at its own joint (OpenSim ID's convention, checked against
+    OpenSim in tests/opensim_inprocess/test_joint_moments_osim.py); it equals the generalised force wherever a
+    coordinate drives no coupled joint, and is a fraction of it for the coupled lumbar spine."""
+    from takeoff.model import load_model
+    from takeoff.model.osim_compare import random_poses
+
+    model = load_model()
+    q = random_poses(model, 5, seed=2)
+    rng = np.random.default_rng(0)
+    r = inverse_dynamics(model, q, rng.normal(size=q.shape), rng.normal(size=q.shape))
+    coupled = {d["independent"] for d in model.dependent_coordinates.values()}
+    for name in model.coordinate_names:
+        col = r.generalized_forces.names[model.coordinate_index(name)]
+        if name not in coupled:
+            np.testing.assert_allclose(r.joint_moments[col], r.generalized_forces[col], rtol=1e-12, atol=1e-9)
+    static = inverse_dynamics(model, q, np.zeros_like(q), np.zeros_like(q))   # gravity alone: all joints bend alike
+    ratio = np.abs(static.generalized_forces["L5_S1_Flex_Ext_moment"] / static.joint_moments["L5_S1_Flex_Ext_moment"])
+    assert np.all(ratio > 2.0)

@@ -4,7 +4,10 @@
                [--estimate-grf iterative|lstsq --grf-out EST.mot] [--table-inclination DEG]
                [--cutoff HZ] --out id.sto [--summary-json S]
 
-Output: an OpenSim-style generalised-force .sto (``knee_angle_r_moment``, ``pelvis_ty_force``, ...; N·m / N).
+Output: an OpenSim-style generalised-force .sto (``knee_angle_r_moment``, ``pelvis_ty_force``, ...; N·m / N):
+what the muscles balance, so ``takeoff so --id`` can use it. For a coordinate driving coupled joints (the lumbar
+spine) that is more than its own joint's moment, which OpenSim's ID reports; the summary's
+``joint_moment_peak_abs`` gives those (``takeoff.dynamics.inverse_dynamics`` module doc).
 With ``--estimate-grf`` the GRF comes from the kinematics alone (unless ``--grf`` is also given: then the ID
 uses the measured GRF and the summary compares the estimate with it).
 """
@@ -171,6 +174,8 @@ def run_id(args) -> int:
     summary["residual_point"] = result.residual_point_name
     peaks = {n: float(np.nanmax(np.abs(gf.values[:, i]))) for i, n in enumerate(gf.names)}
     summary["peak_abs"] = peaks
+    jm = result.joint_moments   # at each coordinate's own joint (OpenSim ID's convention); differs for couplers
+    summary["joint_moment_peak_abs"] = {n: float(np.nanmax(np.abs(jm.values[:, i]))) for i, n in enumerate(jm.names)}
     rr = result.residual_rms
     print(f"inverse dynamics: {len(time)} frames, {len(gf.names)} coordinates -> {args.out}; pelvis residual "
           f"RMS F=({rr['Fx']:.1f}, {rr['Fy']:.1f}, {rr['Fz']:.1f}) N, M=({rr['Mx']:.1f}, {rr['My']:.1f}, "

@@ -194,6 +194,11 @@ class _Problem:
         tau, resid, origin = rnea_with_loads(self.model, self.pm, self.q, self.qd, self.qdd, loads, self.root)
         return tau, shift_moment(resid, origin), origin, resid
 
+    def joint_moments(self, grf) -> np.ndarray:
+        """(n, nv) each coordinate's moment at its own joint under ``grf`` (``inverse_dynamics`` module doc)."""
+        loads = build_loads(self.model, self.n, grf, self.body_loads)
+        return rnea_with_loads(self.model, self.pm, self.q, self.qd, self.qdd, loads, self.root, own=True)[3]
+
     def loads(self, force: np.ndarray, moment: np.ndarray) -> dict[str, FootLoad]:
         """force, moment (n, 2, 3) -> per-side FootLoads at the met2 heads (zero outside contact)."""
         out = {}
@@ -337,7 +342,7 @@ def estimate_grf(model, q, qd, qdd, time, method: str = "iterative", table: Tabl
         grf = _centre_of_pressure(pb, grf, about, cop_range, cop_min_normal)
         tau, about, origin, _ = pb.run_id(grf)
     resid_origin = shift_moment(about, -origin)      # back to about the world origin
-    idr = _result(model, tau, resid_origin, origin, pb.root)
+    idr = _result(model, tau, resid_origin, origin, pb.root, pb.joint_moments(grf))
     rms = {}
     on = pb.any & np.isfinite(about).all(axis=1)
     for k, lab in enumerate(("Fx", "Fy", "Fz", "Mx", "My", "Mz")):

@@ -2,8 +2,16 @@
 
 ``inverse_dynamics(model, q, qd, qdd, grf, body_loads, gravity)`` returns the generalised force of every
 coordinate (named as OpenSim's ID tool names them: ``knee_angle_r_moment``, ``pelvis_ty_force``), the same
-divided by body mass, and the pelvis residual wrench (the force and moment the 6-DoF root would have to
-supply; zero for dynamically consistent kinematics and loads), in world axes about the pelvis origin.
+divided by body mass, the joint moments, and the pelvis residual wrench (the force and moment the 6-DoF root
+would have to supply; zero for dynamically consistent kinematics and loads), in world axes about the pelvis
+origin.
+
+Generalised force vs joint moment: a coordinate that drives other joints through coupler constraints (the
+Beaucage-Gauvreau lumbar spine: L5_S1_Flex_Ext moves L4-L5 ... L1-T12 and the abdomen with slopes up to 7.1; the
+patella follows the knee) has a generalised force that sums the moments of all those joints (virtual work); that
+is what muscles must balance (static optimisation). OpenSim's ID tool ignores constraints and reports each
+coordinate's torque at its own joint; ``joint_moments`` is that (the L5-S1 moment itself, ~1/5 to 1/9 of the
+lumbar generalised force). Both agree for every coordinate without couplers.
 """
 from __future__ import annotations
 
@@ -25,6 +33,8 @@ class IDResult:
 
     generalized_forces: N·m (rotational coordinates, ``<coord>_moment``) / N (translational, ``<coord>_force``).
     moments_per_kg: the same divided by body mass (N·m/kg, N/kg).
+    joint_moments: each coordinate's torque (force) at its own joint, as OpenSim's ID tool reports it (coupler
+    constraints ignored; module doc); the same names; None = same as generalized_forces.
     pelvis_residual_force / pelvis_residual_moment: (n, 3) N / N·m, world axes, moment about
     ``residual_point`` (n, 3) m (the pelvis origin). residual_rms: RMS over frames of each (6 figures).
     """
@@ -35,6 +45,11 @@ class IDResult:
     pelvis_residual_moment: np.ndarray
     residual_point: np.ndarray
     residual_point_name: str = "pelvis origin"
+    joint_moments: NamedArray | None = None
+
+    def __post_init__(self):
+        if self.joint_moments is None:
+            self.joint_moments = self.generalized_forces
 
     @property
     def residual_rms(self) -> dict[str, float]:
@@ -105,14 +120,55 @@ def model_with_gravity(model, gravity) -> "pin.Model":
     return pm
 
 
-def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str):
+def own_joint_axes(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The Pinocchio joints that make up each coordinate's own joint: (jid (m,), coordinate index (m,),
+    scale (m,) = d axis angle / d coordinate, S (m, 6) the axis as a motion subspace in the joint frame).
+    A coordinate's own joint is the model-file joint holding its primary axis (scale 1, offset 0); its other axes
+    driven by the same coordinate (a CustomJoint's coupled axes, e.g. the walker knee) belong to it, axes of
+    other joints (coupler constraints: spine, patella) do not."""
+    pm = model.pin_model
+    names = list(pm.names)
+    index = {c: i for i, c in enumerate(model.coordinate_names)}
+    joints = model.document["joints"]
+    own_joint, seen = {}, set()
+    for J in joints:                      # the primary-axis rule of the model builder (model._build)
+        for ax in J["axes"]:
+            c = ax["coordinate"]
+            if c not in seen and float(ax.get("scale", 1.0)) == 1.0 and float(ax.get("offset", 0.0)) == 0.0:
+                seen.add(c)
+                own_joint[c] = J["name"]
+    jids, coords, scales, subspaces = [], [], [], []
+    done = set()
+    for J in joints:
+        for k, ax in enumerate(J["axes"]):
+            c = ax["coordinate"]
+            if own_joint.get(c) != J["name"]:
+                continue
+            scale = float(ax.get("scale", 1.0))
+            primary = c not in done and scale == 1.0 and float(ax.get("offset", 0.0)) == 0.0
+            done.add(c) if primary else None
+            jid = names.index(c if primary else f"{J['name']}:{k}")
+            axis = np.asarray(ax["axis"], dtype=float)
+            axis = axis / np.linalg.norm(axis)
+            S = np.concatenate([np.zeros(3), axis]) if ax["type"] == "rotation" else np.concatenate([axis, np.zeros(3)])
+            jids.append(jid)
+            coords.append(index[c])
+            scales.append(scale)
+            subspaces.append(S)
+    return np.array(jids, dtype=np.int64), np.array(coords, dtype=np.int64), np.array(scales), np.array(subspaces)
+
+
+def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str, own: bool = False):
     """RNEA frame by frame. Returns tau (n, nv), residual world wrench about the world origin (n, 6),
-    root-body origin (n, 3). NaN frames stay NaN."""
+    root-body origin (n, 3), and with ``own`` also the joint moments (n, nv) (each coordinate's torque at its own
+    joint, module doc). NaN frames stay NaN."""
     data = pm.createData()
     n = q.shape[0]
     tau = np.full((n, pm.nv), np.nan)
     resid = np.full((n, 6), np.nan)
     origin = np.full((n, 3), np.nan)
+    joint = np.full((n, pm.nv), np.nan)
+    axes = own_joint_axes(model) if own else None
     root_fid = model.body_frame_id(root)
     top = [j for j in range(1, pm.njoints) if pm.parents[j] == 0]
     for k in range(n):
@@ -121,6 +177,10 @@ def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str):
         pin.forwardKinematics(pm, data, q[k])
         fext = loads.fext(data, k)
         tau[k] = pin.rnea(pm, data, q[k], qd[k], qdd[k], fext)
+        if axes is not None:   # tau_i = sum over the own joint's axes of scale * S^T f (f: joint frame)
+            jids, ci, scale, S = axes
+            f = np.array([data.f[int(j)].vector for j in jids])
+            joint[k] = np.bincount(ci, weights=scale * np.einsum("mk,mk->m", S, f), minlength=pm.nv)
         w = np.zeros(6)
         for j in top:  # what the world must supply through the root joint(s): the residual wrench
             f = data.oMi[j].act(data.f[j])
@@ -128,7 +188,7 @@ def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str):
         resid[k] = w
         pin.updateFramePlacement(pm, data, root_fid)
         origin[k] = data.oMf[root_fid].translation
-    return tau, resid, origin
+    return (tau, resid, origin, joint) if own else (tau, resid, origin)
 
 
 def inverse_dynamics(model, q, qd, qdd, grf: dict[str, FootLoad] | None = None,
@@ -143,11 +203,11 @@ def inverse_dynamics(model, q, qd, qdd, grf: dict[str, FootLoad] | None = None,
     pm = model_with_gravity(model, gravity)
     loads = build_loads(model, q.shape[0], grf, body_loads)
     root = root_body(model)
-    tau, resid, origin = rnea_with_loads(model, pm, q, qd, qdd, loads, root)
-    return _result(model, tau, resid, origin, root)
+    tau, resid, origin, joint = rnea_with_loads(model, pm, q, qd, qdd, loads, root, own=True)
+    return _result(model, tau, resid, origin, root, joint)
 
 
-def _result(model, tau, resid_origin, origin, root) -> IDResult:
+def _result(model, tau, resid_origin, origin, root, joint=None) -> IDResult:
     names = generalized_force_names(model)
     units = tuple("N·m" if n.endswith("_moment") else "N" for n in names)
     about = shift_moment(resid_origin, origin)
@@ -157,4 +217,5 @@ def _result(model, tau, resid_origin, origin, root) -> IDResult:
         moments_per_kg=NamedArray(names, tau / mass, tuple(u + "/kg" for u in units)),
         pelvis_residual_force=about[:, :3], pelvis_residual_moment=about[:, 3:],
         residual_point=origin, residual_point_name=f"{root} origin",
+        joint_moments=None if joint is None else NamedArray(names, joint, units),
     )

@@ -397,7 +397,8 @@ def process_jump(job: JumpJob) -> dict:
         posture_angles=NamedArray(aero_db.ANGLE_NAMES, np.column_stack([angles[k] for k in aero_db.ANGLE_NAMES]),
                                   "rad"),
         speed=np.linalg.norm(np.asarray(h.wind_m_s)[None, :] - com_vel, axis=1), com_position=com_pos,
-        com_velocity=com_vel, grf=est.grf, aero=loads.parts, joint_moments=idr.generalized_forces, residuals=resid,
+        com_velocity=com_vel, grf=est.grf, aero=loads.parts, joint_moments=idr.joint_moments, generalized_forces=idr.generalized_forces,
+        residuals=resid,
         activations=so.activations if so is not None else None, muscle_forces=so.forces if so is not None else None,
         reserves=so.reserves if so is not None else None,
         torque_contributions=so.torque_contributions if so is not None else {}, quality=quality,
@@ -428,8 +429,10 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
     write_jump_csv(result, stem.with_suffix(".csv"))
     write_trc(stem.with_suffix(".trc"), result.time, result.keypoint_names, result.points_3d)
     write_model_motion(stem.with_name(stem.name + "_ik.mot"), result.time, result.coordinates.values, model)
-    jm = result.joint_moments
-    write_storage(stem.with_name(stem.name + "_id.sto"), result.time, jm.names, jm.values,
+    # the generalised forces (what static optimisation balances: `takeoff so --id` on this file gives the
+    # pipeline's activations); the joint moments proper, as OpenSim's ID reports them, are in the CSV and MCAP
+    gf = result.generalized_forces if result.generalized_forces is not None else result.joint_moments
+    write_storage(stem.with_name(stem.name + "_id.sto"), result.time, gf.names, gf.values,
                   title="Inverse Dynamics Generalized Forces")
     write_grf_mot(stem.with_name(stem.name + "_grf.mot"), result.time, result.grf)
     if result.activations is not None:

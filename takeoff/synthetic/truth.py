@@ -73,8 +73,9 @@ def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoin
         "aero_total": np.nansum(np.stack([p.force for p in loads.parts.values()], axis=1), axis=1),
         "grf_right": grf["right"].force, "grf_left": grf["left"].force,
         "grf_right_point": grf["right"].point, "grf_left_point": grf["left"].point,
-        "moment_names": np.array(id_result.generalized_forces.names),
-        "moments": id_result.generalized_forces.values,
+        "moment_names": np.array(id_result.joint_moments.names),
+        "moments": id_result.joint_moments.values,                 # at each coordinate's own joint
+        "generalized_forces": id_result.generalized_forces.values,  # what static optimisation balances
         "residual_force": id_result.pelvis_residual_force,
         "residual_moment": id_result.pelvis_residual_moment,
         "mass": np.array(model.mass), "height": np.array(athlete.height_m),
