@@ -76,10 +76,12 @@ def _table(ax, header, rows, fontsize=8, col_widths=None):
     tbl.auto_set_font_size(False)
     tbl.set_fontsize(fontsize)
     tbl.scale(1, 2.2)
+    lines = max((str(h).count("\n") + 1 for h in header), default=1)
     for (row, _), cell in tbl.get_celld().items():
         if row == 0:
             cell.set_facecolor("#dde6f0")
             cell.set_text_props(weight="bold")
+            cell.set_height(cell.get_height() * (0.6 + 0.4 * lines))   # room for multi-line headers
     return tbl
 
 
@@ -113,7 +115,8 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
                              "estimate, the largest reserve torque of static optimisation.", fontsize=9, wrap=True)
         ax = fig.add_axes((0.05, 0.35, 0.9, 0.45))
         header = ["jump", "frames", "cameras", "reprojection\nerror (px)", "marker\nRMSE (cm)",
-                  "residual\nforce (N)", "residual\nmoment (N·m)", "max reserve\n(N·m)", "frames\nfilled", "status"]
+                  "residual\nforce (N)", "residual\nmoment\n(N·m)", "max\nreserve\n(N·m)", "gap-filled\npoints",
+                  "status"]
         body = [[r["jump"], r["frames"], r["cameras"], _fmt(r["reprojection_mean_px"], 1),
                  _fmt(100 * r["marker_rmse_mean_m"], 2), _fmt(r["residual_force_rms_N"], 1),
                  _fmt(r["residual_moment_rms_Nm"], 1), _fmt(r["max_reserve_Nm"], 1), r["frames_filled"],
@@ -121,7 +124,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         for f in failed or []:
             body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
-        _table(ax, header, body, fontsize=9, col_widths=[0.08] * 9 + [0.18])
+        _table(ax, header, body, fontsize=9, col_widths=[0.06, 0.07, 0.08, 0.11, 0.09, 0.09, 0.09, 0.08, 0.1, 0.18])
         if failed:
             fig.text(0.05, 0.28, "Failed jumps: " + "; ".join(f"{f.get('jump')}: {f.get('error', '')[:120]}"
                                                                for f in failed), fontsize=8, wrap=True, color="#a00")
@@ -222,8 +225,8 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig.text(0.05, 0.92, "Peak values and take-off speed", fontsize=16, weight="bold")
         ax = fig.add_axes((0.05, 0.3, 0.9, 0.58))
         header = ["jump", "take-off\nspeed (m/s)", "peak GRF\nnormal (BW)", "mean GRF\nnormal (BW)",
-                  "drag at\nrelease (N)", "lift at\nrelease (N)", "peak hip\nmoment (N·m/kg)",
-                  "peak knee\nmoment (N·m/kg)", "peak ankle\nmoment (N·m/kg)"]
+                  "drag at\nrelease (N)", "lift at\nrelease (N)", "peak hip\nmoment\n(N·m/kg)",
+                  "peak knee\nmoment\n(N·m/kg)", "peak ankle\nmoment\n(N·m/kg)"]
         body = [[r["jump"], _fmt(r["takeoff_speed_m_s"]), _fmt(r["peak_grf_normal_BW"]), _fmt(r["mean_grf_normal_BW"]),
                  _fmt(r["aero_drag_at_release_N"], 1), _fmt(r["aero_lift_at_release_N"], 1),
                  _fmt(r.get("peak_hip_flexion_r_moment_Nm_per_kg")), _fmt(r.get("peak_knee_angle_r_moment_Nm_per_kg")),
