@@ -406,3 +406,34 @@ def triangulate(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], min
                   "refine": refine, "min_cameras": min_cameras, "reject_above_threshold": reject_above_threshold,
                   "handle_lr_swap": handle_lr_swap, "camera_search": camera_search},
     )
+
+
+def point_covariance(cameras, points: np.ndarray, cameras_used: np.ndarray | None = None) -> np.ndarray:
+    """Shape of the triangulation error covariance, m² per px², of points (..., 3) m seen by ``cameras``
+    (objects with K (3, 3), R (3, 3), t (3,): x_cam = R X + t): the inverse of sum_c J_c^T J_c over the cameras
+    that saw each point, J_c the (2, 3) pixel Jacobian of camera c (lens distortion neglected). cameras_used:
+    (..., n_cams) bool (``TriangulationResult.cameras_used``), default all. Returns (..., 3, 3); NaN where the
+    point is NaN or fewer than two cameras saw it. Depth errors are elongated along the rays; the trace grows
+    where the rays become parallel."""
+    P = np.asarray(points, dtype=float)
+    shape = P.shape[:-1]
+    P = P.reshape(-1, 3)
+    used = (np.ones((P.shape[0], len(cameras)), bool) if cameras_used is None
+            else np.asarray(cameras_used, dtype=bool).reshape(-1, len(cameras)))
+    info = np.zeros((P.shape[0], 3, 3))
+    for c, cam in enumerate(cameras):
+        K, R, tv = (np.asarray(getattr(cam, a), dtype=float) for a in ("K", "R", "t"))
+        Xc = P @ R.T + tv
+        z = Xc[:, 2]
+        if np.any(z[np.isfinite(z) & used[:, c]] <= 0):
+            raise InputError(f"a point is behind camera {getattr(cam, 'name', '?')}: check its extrinsics")
+        dp = np.zeros((P.shape[0], 2, 3))
+        dp[:, 0, 0] = dp[:, 1, 1] = 1 / z
+        dp[:, 0, 2] = -Xc[:, 0] / z ** 2
+        dp[:, 1, 2] = -Xc[:, 1] / z ** 2
+        J = np.einsum("ij,njk,kl->nil", K[:2, :2], dp, R)
+        info += np.where(used[:, c, None, None], np.einsum("nij,nik->njk", J, J), 0.0)
+    ok = np.isfinite(info).all(axis=(1, 2)) & (used.sum(axis=1) >= 2)
+    cov = np.full_like(info, np.nan)
+    cov[ok] = np.linalg.pinv(info[ok])
+    return cov.reshape(shape + (3, 3))

@@ -361,28 +361,11 @@ def smooth_com_with_flight(model, q_raw, q, qd, qdd, time, contact, known_accele
 
 # -- take-off table: the along-table and lateral motion in contact follow from the normal force ---------------
 def triangulation_covariance(cameras, points) -> np.ndarray:
-    """(n, 3, 3) shape of the triangulation error covariance (m^2 per px^2) of a point seen by ``cameras``
-    (objects with K (3,3), R (3,3), t (3,) mapping world -> camera: x_cam = R X + t) at points (n, 3) m:
-    inverse of sum_c J_c^T J_c, J_c the (2, 3) pixel Jacobian of camera c (lens distortion neglected).
-    Depth errors are elongated along the rays: the error of one axis predicts the others'."""
-    P = np.asarray(points, dtype=float)
-    info = np.zeros((P.shape[0], 3, 3))
-    for cam in cameras:
-        K, R, tv = (np.asarray(getattr(cam, a), dtype=float) for a in ("K", "R", "t"))
-        Xc = P @ R.T + tv
-        z = Xc[:, 2]
-        if np.any(z[np.isfinite(z)] <= 0):
-            raise InputError(f"a point is behind camera {getattr(cam, 'name', '?')}: check its extrinsics")
-        dp = np.zeros((P.shape[0], 2, 3))
-        dp[:, 0, 0] = dp[:, 1, 1] = 1 / z
-        dp[:, 0, 2] = -Xc[:, 0] / z ** 2
-        dp[:, 1, 2] = -Xc[:, 1] / z ** 2
-        J = np.einsum("ij,njk,kl->nil", K[:2, :2], dp, R)
-        info += np.einsum("nij,nik->njk", J, J)
-    ok = np.isfinite(info).all(axis=(1, 2))
-    cov = np.full_like(info, np.nan)
-    cov[ok] = np.linalg.pinv(info[ok])
-    return cov
+    """(n, 3, 3) shape of the triangulation error covariance (m^2 per px^2) of a point seen by all ``cameras``
+    at points (n, 3) m (``calibration.triangulation.point_covariance``)."""
+    from calibration.triangulation import point_covariance
+
+    return point_covariance(list(cameras), points)
 
 
 def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_covariance=None, smoothing="reml",
