@@ -291,3 +291,28 @@ def test_cli_triangulate_unknown_camera(tmp_path, pose2sim_demo, capsys):
                      "--keypoints", str(kp_dir), "--out", str(tmp_path / "x.trc")])
     assert code == 1
     assert "cam07.csv: keypoints of camera(s) cam07" in capsys.readouterr().err
+
+
+def test_point_covariance_matches_the_scatter_of_noisy_triangulations():
+    """The covariance shape from the camera Jacobians, times the pixel noise variance, predicts the scatter of
+    points triangulated from noisy pixels; a camera left out of cameras_used leaves the two-camera covariance;
+    one camera alone gives NaN."""
+    from calibration.triangulation import point_covariance
+
+    cams = [synthetic_camera(f"c{i}", 8 * np.array([np.cos(a), 0.15, np.sin(a)]), [0, 1, 0], 1600)
+            for i, a in enumerate((0.2, 1.6, 3.0))]
+    X = np.array([0.2, 1.0, -0.1])
+    cov = point_covariance(cams[:2], X[None])[0]
+    rng = np.random.default_rng(1)
+    sigma = 1.0
+    uv = np.stack([c.project(X[None])[0] for c in cams[:2]])
+    samples = []
+    for _ in range(400):
+        noisy = uv + rng.normal(0, sigma, uv.shape)
+        kp = {c.name: np.array([[[noisy[i, 0], noisy[i, 1], 1.0]]]) for i, c in enumerate(cams[:2])}
+        samples.append(triangulate(kp, {c.name: c for c in cams[:2]}, max_reprojection_px=1e9).points[0, 0])
+    emp = np.cov(np.array(samples).T)
+    assert np.trace(emp) == pytest.approx(sigma ** 2 * np.trace(cov), rel=0.2)
+    used = np.array([[True, True, False]])
+    np.testing.assert_allclose(point_covariance(cams, X[None], used)[0], cov, rtol=1e-10)
+    assert np.isnan(point_covariance(cams, X[None], np.array([[True, False, False]]))).all()
