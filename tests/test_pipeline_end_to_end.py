@@ -47,6 +47,8 @@ def test_no_joint_moment_or_reserve_spikes_around_the_release(validation):
     mass = DEMO_ATHLETES[0].mass_kg
     assert np.nanmax(np.abs(res.joint_moments.values)) / mass < 20.0
     assert np.nanmax(np.abs(res.reserves.values)) < 150.0
+    # the coupled spine: the report plots the whole lumbar curve (7.14 x L5-S1 in the default model)
+    assert res.settings["lumbar_flexion_gain"] == pytest.approx(7.1429, abs=1e-3)
 
 
 def test_outputs_of_a_run(validation):

@@ -136,9 +136,14 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         # --- kinematics
         fig, axes = plt.subplots(2, 2, figsize=A4_LANDSCAPE, constrained_layout=True)
         fig.suptitle("Take-off kinematics (right side)", fontsize=14)
+        gain = results[0].settings.get("lumbar_flexion_gain")
         for ax, (coord, label) in zip(axes.ravel(), KINEMATICS):
-            _plot_jumps(ax, results, lambda r, c=coord: _side_series(r, c), "angle (deg)", label,
-                        scale=180 / np.pi)
+            if coord is LUMBAR and gain:   # a coupled spine: show the whole lumbar curve, not one joint's share
+                label = f"Lumbar extension (L5-S1 to L1-T12: {gain:.2f} x the L5-S1 angle)"
+                getter = lambda r, g=gain: None if _side_series(r, LUMBAR) is None else g * _side_series(r, LUMBAR)  # noqa: E731
+            else:
+                getter = lambda r, c=coord: _side_series(r, c)  # noqa: E731
+            _plot_jumps(ax, results, getter, "angle (deg)", label, scale=180 / np.pi)
         axes[0, 0].legend(fontsize=8)
         pdf.savefig(fig)
         plt.close(fig)

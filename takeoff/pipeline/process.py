@@ -163,6 +163,15 @@ def stage_triangulate(session: Session, synced: dict, cameras: dict):
                                    max_reprojection_px=p.max_reprojection_px)
 
 
+def lumbar_flexion_gain(model) -> float | None:
+    """Total lumbar flexion per radian of L5_S1_Flex_Ext where coupler constraints spread it over the lumbar
+    joints (1 + the slopes of the dependent *_Flex_Ext coordinates; 7.14 in the default model), else None."""
+    dep = getattr(model, "dependent_coordinates", {}) or {}
+    slopes = [d["slope"] for name, d in dep.items() if d.get("independent") == "L5_S1_Flex_Ext"
+              and name.endswith("Flex_Ext") and d.get("function") == "linear"]
+    return 1.0 + float(sum(slopes)) if slopes else None
+
+
 def trim_triangulation(tri, first: int, last: int):
     """The triangulation result restricted to frames first..last-1."""
     from dataclasses import fields, replace
@@ -405,7 +414,8 @@ def process_jump(job: JumpJob) -> dict:
         settings={"skeleton": p.skeleton, "sync": p.sync, "min_confidence": p.min_confidence,
                   "max_reprojection_px": p.max_reprojection_px, "filter_cutoff_hz": cutoff,
                   "table_inclination_deg": float(np.degrees(h.table_inclination_rad)), "friction": h.friction,
-                  "air_density_kg_m3": float(density), "model": model.name})
+                  "air_density_kg_m3": float(density), "model": model.name,
+                  "lumbar_flexion_gain": lumbar_flexion_gain(model)})
     log.run("outputs", write_jump_outputs, result, model, jump_dir / jump.key, ik, job.images)
     from takeoff.outputs.report_csv import jump_summary
 
