@@ -10,8 +10,8 @@ Generalised force vs joint moment: a coordinate that drives other joints through
 Beaucage-Gauvreau lumbar spine: L5_S1_Flex_Ext moves L4-L5 ... L1-T12 and the abdomen with slopes up to 7.1; the
 patella follows the knee) has a generalised force that sums the moments of all those joints (virtual work); that
 is what muscles must balance (static optimisation). OpenSim's ID tool ignores constraints and reports each
-coordinate's torque at its own joint; ``joint_moments`` is that (the L5-S1 moment itself, ~1/5 to 1/9 of the
-lumbar generalised force). Both agree for every coordinate without couplers.
+coordinate's torque at its own joint; ``joint_moments`` is that (the L5-S1 moment itself; the lumbar
+generalised force is 4-14x it at random poses under gravity, ~6x in a take-off push). Both agree for every coordinate without couplers.
 """
 from __future__ import annotations
 

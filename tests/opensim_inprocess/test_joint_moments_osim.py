@@ -2,8 +2,8 @@
 (Model_Pose2Sim_muscles_flex.osim, forces off, as the ID tool runs), at random poses, speeds and accelerations.
 
 OpenSim's ID ignores constraints: each coordinate gets its own joint's torque. ``IDResult.joint_moments`` is that;
-``generalized_forces`` adds what the coordinate drives through coupler constraints (the lumbar spine: 5-9x the
-L5-S1 moment). The spine and the arms are modelled exactly and must agree to round-off; the legs within the
+``generalized_forces`` adds what the coordinate drives through coupler constraints (the lumbar spine: 4-14x the
+L5-S1 moment under gravity). The spine and the arms are modelled exactly and must agree to round-off; the legs within the
 walker-knee approximation of the default model, which every leg joint's moment passes through (its subtree or the
 accelerations it sees): hundredths of N·m, the knee itself a few tenths at speeds of 1 rad/s and accelerations of
 10 rad/s^2.
