@@ -4,6 +4,7 @@ per part), joint moments (N·m/kg), muscle activations and torque contributions 
 table of peak values and take-off speed. Time axis: time to release (s; 0 = release from the table)."""
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -138,12 +139,11 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig.suptitle("Take-off kinematics (right side)", fontsize=14)
         gain = results[0].settings.get("lumbar_flexion_gain")
         for ax, (coord, label) in zip(axes.ravel(), KINEMATICS):
+            factor = 1.0
             if coord is LUMBAR and gain:   # a coupled spine: show the whole lumbar curve, not one joint's share
-                label = f"Lumbar extension (L5-S1 to L1-T12: {gain:.2f} x the L5-S1 angle)"
-                getter = lambda r, g=gain: None if _side_series(r, LUMBAR) is None else g * _side_series(r, LUMBAR)  # noqa: E731
-            else:
-                getter = lambda r, c=coord: _side_series(r, c)  # noqa: E731
-            _plot_jumps(ax, results, getter, "angle (deg)", label, scale=180 / np.pi)
+                label, factor = f"Lumbar extension (L5-S1 to L1-T12: {gain:.2f} x the L5-S1 angle)", gain
+            _plot_jumps(ax, results, partial(_side_series, base=coord), "angle (deg)", label,
+                        scale=factor * 180 / np.pi)
         axes[0, 0].legend(fontsize=8)
         pdf.savefig(fig)
         plt.close(fig)
