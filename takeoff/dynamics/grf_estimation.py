@@ -189,15 +189,13 @@ class _Problem:
             slide = np.tanh(v_along / friction_speed)                               # (n, 2)
             self.unit = table.normal[None, None, :] - self.mu * slide[:, :, None] * table.along[None, None, :]
 
-    def run_id(self, grf):
+    def run_id(self, grf, own: bool = False):
+        """(tau, residual about the root origin, root origin, residual about the world origin), and with ``own``
+        the joint moments (``inverse_dynamics`` module doc) as a fifth element."""
         loads = build_loads(self.model, self.n, grf, self.body_loads)
-        tau, resid, origin = rnea_with_loads(self.model, self.pm, self.q, self.qd, self.qdd, loads, self.root)
-        return tau, shift_moment(resid, origin), origin, resid
-
-    def joint_moments(self, grf) -> np.ndarray:
-        """(n, nv) each coordinate's moment at its own joint under ``grf`` (``inverse_dynamics`` module doc)."""
-        loads = build_loads(self.model, self.n, grf, self.body_loads)
-        return rnea_with_loads(self.model, self.pm, self.q, self.qd, self.qdd, loads, self.root, own=True)[3]
+        tau, resid, origin, *joint = rnea_with_loads(self.model, self.pm, self.q, self.qd, self.qdd, loads,
+                                                     self.root, own=own)
+        return (tau, shift_moment(resid, origin), origin, resid, *joint)
 
     def loads(self, force: np.ndarray, moment: np.ndarray) -> dict[str, FootLoad]:
         """force, moment (n, 2, 3) -> per-side FootLoads at the met2 heads (zero outside contact)."""
@@ -336,13 +334,13 @@ def estimate_grf(model, q, qd, qdd, time, method: str = "iterative", table: Tabl
         force, moment = _lstsq(pb)
         it, conv, hist = 0, True, []
     grf = pb.loads(force, moment)
-    if method == "lstsq" or cop == "balance":
-        tau, about, origin, _ = pb.run_id(grf)
-    if cop == "balance":
+    if cop == "balance":   # the iteration's last pass already ran with this grf; the one-step solve has not
+        if method == "lstsq":
+            _, about, _, _ = pb.run_id(grf)
         grf = _centre_of_pressure(pb, grf, about, cop_range, cop_min_normal)
-        tau, about, origin, _ = pb.run_id(grf)
+    tau, about, origin, _, joint = pb.run_id(grf, own=True)   # the final pass, with the joint moments
     resid_origin = shift_moment(about, -origin)      # back to about the world origin
-    idr = _result(model, tau, resid_origin, origin, pb.root, pb.joint_moments(grf))
+    idr = _result(model, tau, resid_origin, origin, pb.root, joint)
     rms = {}
     on = pb.any & np.isfinite(about).all(axis=1)
     for k, lab in enumerate(("Fx", "Fy", "Fz", "Mx", "My", "Mz")):
