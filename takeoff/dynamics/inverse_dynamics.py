@@ -11,7 +11,8 @@ Beaucage-Gauvreau lumbar spine: L5_S1_Flex_Ext moves L4-L5 ... L1-T12 and the ab
 patella follows the knee) has a generalised force that sums the moments of all those joints (virtual work); that
 is what muscles must balance (static optimisation). OpenSim's ID tool ignores constraints and reports each
 coordinate's torque at its own joint; ``joint_moments`` is that (the L5-S1 moment itself; the lumbar
-generalised force is 4-14x it at random poses under gravity, ~6x in a take-off push). Both agree for every coordinate without couplers.
+generalised force is 4-14x it at random poses under gravity, ~6x in a take-off push). Both agree for every
+coordinate without couplers.
 """
 from __future__ import annotations
 
@@ -120,44 +121,6 @@ def model_with_gravity(model, gravity) -> "pin.Model":
     return pm
 
 
-def own_joint_axes(model) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The Pinocchio joints that make up each coordinate's own joint: (jid (m,), coordinate index (m,),
-    scale (m,) = d axis angle / d coordinate, S (m, 6) the axis as a motion subspace in the joint frame).
-    A coordinate's own joint is the model-file joint holding its primary axis (scale 1, offset 0); its other axes
-    driven by the same coordinate (a CustomJoint's coupled axes, e.g. the walker knee) belong to it, axes of
-    other joints (coupler constraints: spine, patella) do not."""
-    pm = model.pin_model
-    names = list(pm.names)
-    index = {c: i for i, c in enumerate(model.coordinate_names)}
-    joints = model.document["joints"]
-    own_joint, seen = {}, set()
-    for J in joints:                      # the primary-axis rule of the model builder (model._build)
-        for ax in J["axes"]:
-            c = ax["coordinate"]
-            if c not in seen and float(ax.get("scale", 1.0)) == 1.0 and float(ax.get("offset", 0.0)) == 0.0:
-                seen.add(c)
-                own_joint[c] = J["name"]
-    jids, coords, scales, subspaces = [], [], [], []
-    done = set()
-    for J in joints:
-        for k, ax in enumerate(J["axes"]):
-            c = ax["coordinate"]
-            if own_joint.get(c) != J["name"]:
-                continue
-            scale = float(ax.get("scale", 1.0))
-            primary = c not in done and scale == 1.0 and float(ax.get("offset", 0.0)) == 0.0
-            done.add(c) if primary else None
-            jid = names.index(c if primary else f"{J['name']}:{k}")
-            axis = np.asarray(ax["axis"], dtype=float)
-            axis = axis / np.linalg.norm(axis)
-            S = np.concatenate([np.zeros(3), axis]) if ax["type"] == "rotation" else np.concatenate([axis, np.zeros(3)])
-            jids.append(jid)
-            coords.append(index[c])
-            scales.append(scale)
-            subspaces.append(S)
-    return np.array(jids, dtype=np.int64), np.array(coords, dtype=np.int64), np.array(scales), np.array(subspaces)
-
-
 def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str, own: bool = False):
     """RNEA frame by frame. Returns tau (n, nv), residual world wrench about the world origin (n, 6),
     root-body origin (n, 3), and with ``own`` also the joint moments (n, nv) (each coordinate's torque at its own
@@ -167,8 +130,8 @@ def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str, own: bool 
     tau = np.full((n, pm.nv), np.nan)
     resid = np.full((n, 6), np.nan)
     origin = np.full((n, 3), np.nan)
-    joint = np.full((n, pm.nv), np.nan)
-    axes = own_joint_axes(model) if own else None
+    joint = np.full((n, pm.nv), np.nan) if own else None
+    jids, ci, scale, S = model.own_joint_axes if own else ((),) * 4
     root_fid = model.body_frame_id(root)
     top = [j for j in range(1, pm.njoints) if pm.parents[j] == 0]
     for k in range(n):
@@ -177,8 +140,7 @@ def rnea_with_loads(model, pm, q, qd, qdd, loads: LoadSet, root: str, own: bool 
         pin.forwardKinematics(pm, data, q[k])
         fext = loads.fext(data, k)
         tau[k] = pin.rnea(pm, data, q[k], qd[k], qdd[k], fext)
-        if axes is not None:   # tau_i = sum over the own joint's axes of scale * S^T f (f: joint frame)
-            jids, ci, scale, S = axes
+        if own:   # tau_i = sum over the own joint's axes of scale * S^T f (f: joint frame)
             f = np.array([data.f[int(j)].vector for j in jids])
             joint[k] = np.bincount(ci, weights=scale * np.einsum("mk,mk->m", S, f), minlength=pm.nv)
         w = np.zeros(6)

@@ -47,6 +47,13 @@ def _joint_model(kind: str, axis: np.ndarray):
     raise ValueError(f"axis type {kind!r}, expected 'rotation' or 'translation'")
 
 
+def _motion_subspace(kind: str, axis) -> np.ndarray:
+    """(6,) Pinocchio motion subspace (linear, angular) of a 1-DoF joint about/along the unit ``axis``."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    return np.concatenate([np.zeros(3), a]) if kind == "rotation" else np.concatenate([a, np.zeros(3)])
+
+
 @dataclass(frozen=True, eq=False)
 class Model:
     """Immutable musculoskeletal model (skeleton in Pinocchio, markers, keypoint sites, foot contacts, muscles).
@@ -56,6 +63,11 @@ class Model:
     ``markers``: name -> (body, offset (3,) m in the body frame). ``sites``: skeleton -> keypoint -> (body, offset).
     ``contacts``: 'right'|'left' -> 'heel'|'met2'|'toe' -> (body, offset). ``mass``: kg.
     ``gravity``: (3,) m/s^2 in the model's ground frame. ``document``: the model file content (dict).
+    ``own_joint_axes``: (jid (m,), coordinate index (m,), scale (m,), S (m, 6)): the Pinocchio joints that make up
+    each coordinate's own joint (the model-file joint holding its primary axis, with its other axes driven by
+    the same coordinate, e.g. a walker knee; not the axes other joints follow through couplers), scale = d axis
+    value / d coordinate, S the axis as a motion subspace in the joint frame. Inverse dynamics projects the
+    joint forces on them for the joint moments as OpenSim reports them.
     """
 
     name: str
@@ -76,6 +88,7 @@ class Model:
     document: dict = field(repr=False)
     path: Path | None = None
     _body_frames: dict = field(default_factory=dict, repr=False)
+    own_joint_axes: tuple = field(default=(), repr=False)
 
     # -- per-evaluation data -------------------------------------------------------------------------------
     def create_data(self):
@@ -186,6 +199,9 @@ def _build(doc: dict, path: Path | None) -> Model:
     body_frames = {}
     primary: dict[str, int] = {}  # coordinate -> pinocchio joint id
     mimics: list[tuple[str, int, float, float]] = []
+    own_joint: dict[str, str] = {}   # coordinate -> name of the model-file joint holding its primary axis
+    # every axis: (Pinocchio joint name, model-file joint name, coordinate, scale, the axis entry)
+    axes_log: list[tuple[str, str, str, float, dict]] = []
     for j in _ordered_joints(doc["joints"], path):
         parent_jid, X = where[j["parent_body"]]
         X = X * _se3(j["placement"])
@@ -200,8 +216,10 @@ def _build(doc: dict, path: Path | None) -> Model:
             jname = c if is_primary else f"{j['name']}:{k}"
             jid = m.addJoint(parent_jid, _joint_model(ax["type"], ax["axis"]), X, jname)
             m.appendBodyToJoint(jid, pin.Inertia.Zero(), pin.SE3.Identity())
+            axes_log.append((jname, j["name"], c, scale, ax))
             if is_primary:
                 primary[c] = jid
+                own_joint[c] = j["name"]
             else:
                 mimics.append((c, jid, scale, offset))
             parent_jid, X = jid, pin.SE3.Identity()
@@ -232,6 +250,10 @@ def _build(doc: dict, path: Path | None) -> Model:
     # q order = Pinocchio's (tree) order of the primary joints
     coords = sorted(coords, key=lambda c: m.idx_qs[primary[c["name"]]])
     coord_names = [c["name"] for c in coords]
+    own = [(m.getJointId(pj), coord_names.index(c), scale, _motion_subspace(ax["type"], ax["axis"]))
+           for pj, mj, c, scale, ax in axes_log if own_joint[c] == mj]
+    jids, cidx, scales, subspaces = zip(*own)
+    own_axes = (np.array(jids, dtype=np.int64), np.array(cidx, dtype=np.int64), np.array(scales), np.array(subspaces))
 
     def _points(d):
         return {k: (v["body"], np.asarray(v["offset"], dtype=float)) for k, v in (d or {}).items()}
@@ -259,7 +281,17 @@ def _build(doc: dict, path: Path | None) -> Model:
         mass=float(sum(float(b["mass"]) for b in doc["bodies"])), gravity=gravity, muscles=muscles,
         dependent_coordinates=dict(doc.get("dependent_coordinates") or {}), document=doc, path=path,
         _body_frames=body_frames,
+        own_joint_axes=own_axes,
     )
+
+
+def lumbar_flexion_gain(model) -> float | None:
+    """Total lumbar flexion per radian of L5_S1_Flex_Ext where linear coupler constraints spread it over the
+    lumbar joints (1 + the slopes of the dependent *_Flex_Ext coordinates; 7.14 in the default model), else None."""
+    dep = getattr(model, "dependent_coordinates", {}) or {}
+    slopes = [d["slope"] for name, d in dep.items() if d.get("independent") == "L5_S1_Flex_Ext"
+              and name.endswith("Flex_Ext") and d.get("function") == "linear"]
+    return 1.0 + float(sum(slopes)) if slopes else None
 
 
 # -- files ---------------------------------------------------------------------------------------------------

@@ -114,6 +114,7 @@ def load_result(path: str | Path) -> JumpResult:
         aero={p: BodyPartLoad(body, *(arrays[f"aero.{p}.{k}"] for k in ("force", "point", "moment")))
               for p, body in meta["aero_parts"].items()},
         joint_moments=named("joint_moments"), residuals=named("residuals"), activations=named("activations"),
-        muscle_forces=named("muscle_forces"), reserves=named("reserves"), generalized_forces=named("generalized_forces"),
+        muscle_forces=named("muscle_forces"), reserves=named("reserves"),
+        generalized_forces=named("generalized_forces"),
         torque_contributions={c: named(f"torque_contributions.{c}") for c in meta["torque_coordinates"]},
         quality=meta.get("quality", {}), settings=meta.get("settings", {}))

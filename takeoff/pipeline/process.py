@@ -163,15 +163,6 @@ def stage_triangulate(session: Session, synced: dict, cameras: dict):
                                    max_reprojection_px=p.max_reprojection_px)
 
 
-def lumbar_flexion_gain(model) -> float | None:
-    """Total lumbar flexion per radian of L5_S1_Flex_Ext where coupler constraints spread it over the lumbar
-    joints (1 + the slopes of the dependent *_Flex_Ext coordinates; 7.14 in the default model), else None."""
-    dep = getattr(model, "dependent_coordinates", {}) or {}
-    slopes = [d["slope"] for name, d in dep.items() if d.get("independent") == "L5_S1_Flex_Ext"
-              and name.endswith("Flex_Ext") and d.get("function") == "linear"]
-    return 1.0 + float(sum(slopes)) if slopes else None
-
-
 def trim_triangulation(tri, first: int, last: int):
     """The triangulation result restricted to frames first..last-1."""
     from dataclasses import fields, replace
@@ -363,6 +354,7 @@ def process_jump(job: JumpJob) -> dict:
 
     from takeoff.kinematics.motion import rotational_mask
     from takeoff.model import body_poses
+    from takeoff.model.model import lumbar_flexion_gain
 
     rot = rotational_mask(model)
     data = model.create_data()
@@ -406,8 +398,8 @@ def process_jump(job: JumpJob) -> dict:
         posture_angles=NamedArray(aero_db.ANGLE_NAMES, np.column_stack([angles[k] for k in aero_db.ANGLE_NAMES]),
                                   "rad"),
         speed=np.linalg.norm(np.asarray(h.wind_m_s)[None, :] - com_vel, axis=1), com_position=com_pos,
-        com_velocity=com_vel, grf=est.grf, aero=loads.parts, joint_moments=idr.joint_moments, generalized_forces=idr.generalized_forces,
-        residuals=resid,
+        com_velocity=com_vel, grf=est.grf, aero=loads.parts, joint_moments=idr.joint_moments,
+        generalized_forces=idr.generalized_forces, residuals=resid,
         activations=so.activations if so is not None else None, muscle_forces=so.forces if so is not None else None,
         reserves=so.reserves if so is not None else None,
         torque_contributions=so.torque_contributions if so is not None else {}, quality=quality,

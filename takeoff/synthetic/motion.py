@@ -38,6 +38,7 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from takeoff.model import com, site_positions
+from takeoff.model.model import lumbar_flexion_gain
 
 G = 9.80665
 MU = 0.018
@@ -86,8 +87,7 @@ class TakeoffMotion:
         self.data = model.create_data()
         self._idx = model.coordinate_index
         self.aero_force = aero_force or (lambda t: np.asarray(spec.aero_force, dtype=float))
-        self._lumbar_gain = 1.0 + sum(d["slope"] for name, d in getattr(model, "dependent_coordinates", {}).items()
-                                      if d.get("independent") == "L5_S1_Flex_Ext" and name.endswith("Flex_Ext"))
+        self._lumbar_gain = lumbar_flexion_gain(model) or 1.0
         m, T, g = model.mass, spec.contact_time, spec.gravity()
         gn = -g[1]
         # CoM height along the extension path under the contact constraint
