@@ -372,7 +372,15 @@ def test_default_branch_separates_a_switched_path_and_the_fit_follows_it():
     assert not branch[switched, 0].any()                        # the switched region is left out ...
     assert branch[~switched, 0].mean() > 0.9                    # ... and little else
     fit_all = fit_group(x, lengths[:, :1], ma[:, :1], scale, degrees=(2, 3))[0]
-    fit_branch = fit_group(x, lengths[:, :1], ma[:, :1], scale, degrees=(2, 3), valid=branch[:, :1])[0]
+    fit_branch = fit_group(x, lengths[:, :1], ma[:, :1], scale, degrees=(2, 3), valid=branch[:, :1],
+                           off_branch_weight=0.0)[0]
     assert fit_branch.length_rms < 1e-6 and fit_branch.moment_arm_rms < 1e-6
     assert fit_all.length_rms > 1e-4
     assert fit_branch.nonsmooth_fraction > 0.2                  # the other branch is reported, not hidden
+    # the default: the other branch's lengths enter with a small weight, so the polynomial stays between the two
+    # branches there (no free extrapolation) and close to exact on the default one
+    held = fit_group(x, lengths[:, :1], ma[:, :1], scale, degrees=(2, 3), valid=branch[:, :1])[0]
+    values, _ = design_matrices(x, held.exponents)
+    fitted = values @ held.coefficients
+    assert held.length_rms < 1e-3 and fit_all.length_rms > 3 * held.length_rms
+    assert np.all((fitted[switched] > smooth[switched] - 1e-3) & (fitted[switched] < smooth[switched] + 0.021))

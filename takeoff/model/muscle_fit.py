@@ -116,8 +116,15 @@ def _threshold(r: np.ndarray) -> np.ndarray:
 
 
 def _solve(a_blocks: list[np.ndarray], b_blocks: list[np.ndarray], rows: np.ndarray | None = None) -> np.ndarray:
-    a = np.vstack([blk if rows is None else blk[rows] for blk in a_blocks])
-    b = np.vstack([blk if rows is None else blk[rows] for blk in b_blocks])
+    """Least squares over the stacked blocks. rows: (n,) bool, the samples used; or (n_blocks, n) float, a weight
+    per block and sample (residuals scaled by its square root, 0 leaves the row out)."""
+    if rows is not None and rows.dtype != bool:
+        keep = [r > 0 for r in rows]
+        a = np.vstack([blk[k] * np.sqrt(r[k])[:, None] for blk, r, k in zip(a_blocks, rows, keep)])
+        b = np.vstack([blk[k] * np.sqrt(r[k])[:, None] for blk, r, k in zip(b_blocks, rows, keep)])
+    else:
+        a = np.vstack([blk if rows is None else blk[rows] for blk in a_blocks])
+        b = np.vstack([blk if rows is None else blk[rows] for blk in b_blocks])
     col_norm = np.linalg.norm(a, axis=0)
     col_norm[col_norm == 0] = 1.0
     coef, *_ = np.linalg.lstsq(a / col_norm, b, rcond=None)
@@ -126,6 +133,7 @@ def _solve(a_blocks: list[np.ndarray], b_blocks: list[np.ndarray], rows: np.ndar
 
 LENGTH_TARGET = 1e-3  # m: degree (and weight) selection minimises max(length_rms / 1 mm, moment_arm_rms / 2 mm)
 MOMENT_ARM_TARGET = 2e-3
+OFF_BRANCH_WEIGHT = 0.05  # weight of lengths outside ``valid``: keeps the fit bounded where OpenSim's path jumped
 SUFFICIENT = 0.2  # score at which the lowest such degree is kept (0.2 mm length, 0.4 mm moment-arm RMS held out)
 
 
@@ -133,7 +141,8 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
               degrees=(2, 3, 4, 5, 6, 7), moment_arm_weight: float | tuple = 1.0, test_fraction: float = 0.2,
               seed: int = 0, min_rows_per_term: float = 3.0, max_terms: int = 500,
               inconsistent: np.ndarray | None = None, sufficient: float | None = SUFFICIENT,
-              valid: np.ndarray | None = None) -> list[PolynomialFit]:
+              valid: np.ndarray | None = None,
+              off_branch_weight: float | np.ndarray = OFF_BRANCH_WEIGHT) -> list[PolynomialFit]:
     """Fit polynomials for muscles that span the same coordinates (so share one design matrix).
 
     x: (n, v) normalised coordinates; lengths: (n, m) musculotendon lengths (m); moment_arms: (n, m, v) moment
@@ -152,7 +161,10 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     the untrimmed fit is a candidate too and every candidate is scored on all held-out poses except gross
     failures (length error > 20 mm).
     valid: (n, m) bool, the samples each muscle may be fitted and scored on (e.g. ``path_branches.default_branch``:
-    one branch of a path that OpenSim switches between); the others count as not smooth in the report.
+    one branch of a path that OpenSim switches between); the others count as not smooth in the report and enter
+    the fit with their lengths only, weighted ``off_branch_weight`` (residuals x its square root), which keeps the
+    polynomial near OpenSim's lengths there instead of extrapolating freely (0: left out; an (n, m) array: a
+    weight per sample and muscle).
     """
     x = np.asarray(x, float)
     lengths = np.asarray(lengths, float)
@@ -169,6 +181,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     n_rows = len(train) * (1 + v)
     weights = tuple(np.atleast_1d(moment_arm_weight).tolist())
     valid = np.ones((n, m), bool) if valid is None else np.asarray(valid, bool)
+    off_branch_weight = np.broadcast_to(np.asarray(off_branch_weight, float), (n, m))
     for degree in degrees:
         exps = monomial_exponents(v, degree)
         if exps.shape[0] * min_rows_per_term > n_rows or exps.shape[0] > max_terms:
@@ -177,7 +190,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
         for w in weights:
             _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, w, best, best_score,
                         np.zeros(m, bool) if inconsistent is None else np.asarray(inconsistent, bool),
-                        -np.inf if sufficient is None else sufficient, valid)
+                        -np.inf if sufficient is None else sufficient, valid, off_branch_weight)
         if sufficient is not None and np.all(best_score <= sufficient):
             break  # every muscle settled: higher degrees would not be kept
     if any(b is None for b in best):
@@ -189,7 +202,7 @@ GROSS = 0.02  # m: length errors above this are path failures, left out when sco
 
 
 def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, moment_arm_weight, best, best_score,
-                inconsistent, sufficient, valid):
+                inconsistent, sufficient, valid, off_branch_weight):
     """Fit one degree and weight for all muscles of a group; keep it per muscle where it scores best."""
     v = x.shape[1]
     degree = int(exps.sum(axis=1).max(initial=0))
@@ -199,8 +212,18 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
     coef = _solve(a_blocks, b_blocks)  # (n_terms, m)
     vt = valid[train]
     partial = ~vt.all(axis=0)
+    off = np.where(vt, 0.0, off_branch_weight[train])  # (n_train, m)
+
+    def rows(keep, k):  # weights: 1 where kept, 0 for trimmed outliers; off the branch, lengths only (their
+        # central-difference moment arms may straddle the jump) with off_branch_weight
+        if not off[:, k].any():
+            return keep
+        w = np.tile(keep.astype(float), (len(a_blocks), 1))
+        w[0] += off[:, k]
+        return w
+
     for k in np.flatnonzero(partial):  # muscles fitted on part of the samples only
-        coef[:, k] = _solve(a_blocks, [blk[:, k:k + 1] for blk in b_blocks], vt[:, k])[:, 0]
+        coef[:, k] = _solve(a_blocks, [blk[:, k:k + 1] for blk in b_blocks], rows(vt[:, k], k))[:, 0]
     if inconsistent.any():
         _keep_best(degree, exps, coef.copy(), vals, ders, lengths, moment_arms, scale, test, None,
                    moment_arm_weight, len(train), best, best_score, inconsistent, sufficient, valid,
@@ -212,7 +235,7 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
         ck = coef[:, k:k + 1]
         for _ in range(5):
             keep = r[:, k] <= thr[k]
-            ck = _solve(a_blocks, [blk[:, k:k + 1] for blk in b_blocks], keep)
+            ck = _solve(a_blocks, [blk[:, k:k + 1] for blk in b_blocks], rows(keep, k))
             rk, _, _ = _pose_residuals(vals[train], ders[:, train], ck, lengths[train][:, k:k + 1],
                                        moment_arms[train][:, k:k + 1], scale)
             rk[~vt[:, k], 0] = np.nan

@@ -6,6 +6,11 @@ hypercube poses within the ranges of the coordinates the muscles span: musculote
 together, so a pose costs a few ``realizePosition`` calls). Coordinates driven by a CoordinateCouplerConstraint
 (patella ``knee_angle_r_beta``, the coupled lumbar joints) are set from their coupler function at every pose,
 so the derivative about the driving coordinate is the total one, as ``Muscle.computeMomentArm`` gives.
+Where OpenSim's path jumps or kinks (wrapping switches), each muscle is fitted on the samples it reaches smoothly
+from the default pose: those on the default's branch (``path_branches.default_branch``) that a straight walk from
+the default pose also reaches without a jump (``_beyond_jumps``). Samples beyond such a jump enter with their
+lengths at a small weight (``muscle_fit.OFF_BRANCH_WEIGHT``: no free extrapolation there; samples on a separate
+branch, which the polynomial extrapolates well, are left out); the fit report gives the share left out.
 Locked coordinates (and coordinates not in ``coordinate_names``) stay at their default values.
 
 ``opensim`` is imported inside the functions only (it must never share a process with casadi).
@@ -19,13 +24,18 @@ from pathlib import Path
 import numpy as np
 
 from takeoff.errors import InputError, ModelError
-from takeoff.model.muscle_fit import fit_group
-from takeoff.model.path_branches import default_branch
+from takeoff.model.muscle_fit import OFF_BRANCH_WEIGHT, fit_group
+from takeoff.model.path_branches import MIN_SHARE, default_branch
 from takeoff.model.muscles import MuscleSet, MusclePolynomial
 
 LEG_COORDINATE = re.compile(r"^(hip|knee|ankle|subtalar|mtp)_")
 LUMBAR_COORDINATE = re.compile(r"(lumbar|^L\d_)", re.IGNORECASE)
 _FD_STEP = 1e-4  # rad (or m) for central differences of path length
+RAY_STEP = 0.02  # rad (or m): step of the walk from the default pose to each sample (``_beyond_jumps``) ...
+RAY_JUMP = 3e-4  # m: ... where a second difference of the length above this is looked at again in steps of
+FINE_STEP = 0.005  # rad (or m), and is a jump or kink if it exceeds FINE_JUMP there: the criterion of
+FINE_JUMP = 1e-4  # m  ``path_discontinuities`` (steep but smooth paths pass; a coarse step alone would flag them)
+RAY_DEGREE_BONUS = 4  # higher degrees tried for groups holding a muscle with samples beyond a jump
 _UNBOUNDED = 1000.0
 
 
@@ -296,22 +306,9 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
     coords = [n for n in geo.free if any(n in s for s in spans)]
     ranges = np.array([geo.coordinate_range(n) for n in coords]).reshape(-1, 2)
     use_solver = _inconsistent_moment_arms(geo, idx, spans)
-    data = None
-    if cache_dir is not None:
-        key = hashlib.sha1(geo.path.read_bytes() + repr((idx, coords, n_samples, seed, _FD_STEP, use_solver))
-                           .encode()).hexdigest()[:16]
-        cache = Path(cache_dir) / f"muscle_samples_{geo.path.stem}_{key}.npz"
-        if cache.is_file():
-            with np.load(cache) as z:
-                data = (z["q"], z["lengths"], z["arms"])
-    if data is None:
-        data = _sample(geo, idx, spans, coords, ranges, n_samples, seed, progress, use_solver)
-        if cache_dir is not None:
-            from takeoff.fileio import atomic_path
-
-            with atomic_path(cache) as tmp:
-                with open(tmp, "wb") as fh:
-                    np.savez(fh, q=data[0], lengths=data[1], arms=data[2])
+    key = (idx, coords, n_samples, seed, _FD_STEP, use_solver)
+    data = _cached(cache_dir, geo.path, "muscle_samples", key, ("q", "lengths", "arms"),
+                   lambda: _sample(geo, idx, spans, coords, ranges, n_samples, seed, progress, use_solver))
     q, lengths, arms = data
     centre = ranges.mean(axis=1)
     scale = np.maximum((ranges[:, 1] - ranges[:, 0]) / 2, 1e-9)
@@ -324,13 +321,28 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
         groups.setdefault(tuple(col[n] for n in s), []).append(a)
     default = np.clip([geo.default[n] for n in coords], ranges[:, 0], ranges[:, 1]) if coords else np.zeros(0)
     x_default = (default - centre) / scale
+    branch = np.ones(lengths.shape, dtype=bool)
+    check = np.array([_needs_check(geo.muscles[i]) for i in idx], dtype=bool)
     for span, members in groups.items():
         sp = list(span)
+        branch[:, members], broken = default_branch(x[:, sp], lengths[:, members], arms[:, members][:, :, sp],
+                                                    scale[sp], x_default[sp], return_broken=True)
+        check[members] |= broken > 0
+    walk_key = (key, RAY_STEP, RAY_JUMP, FINE_STEP, FINE_JUMP, check.tolist())
+    beyond = _cached(cache_dir, geo.path, "muscle_walks", walk_key, ("beyond",),
+                     lambda: (_beyond_jumps(geo, idx, check, coords, q, default, progress),))[0]
+    for span, members in groups.items():
+        sp = list(span)
+        valid = branch[:, members] & ~beyond[:, members]
+        thin = valid.mean(axis=0) < MIN_SHARE  # too few samples reached smoothly: the neighbour test alone
+        valid[:, thin] = branch[:, members][:, thin]
+        top = _max_degree(len(sp), degree) + (RAY_DEGREE_BONUS if beyond[:, members].any() else 0)
         weights = (1.0, 0.3, 0.1) if any(use_solver[a] for a in members) else 1.0
-        branch = default_branch(x[:, sp], lengths[:, members], arms[:, members][:, :, sp], scale[sp], x_default[sp])
         fits = fit_group(x[:, sp], lengths[:, members], arms[:, members][:, :, sp], scale[sp],
-                         degrees=tuple(range(2, _max_degree(len(sp), degree) + 1)), moment_arm_weight=weights,
-                         seed=seed, inconsistent=np.array([use_solver[a] for a in members]), valid=branch)
+                         degrees=tuple(range(2, top + 1)), moment_arm_weight=weights,
+                         seed=seed, inconsistent=np.array([use_solver[a] for a in members]), valid=valid,
+                         off_branch_weight=np.where(beyond[:, members] & branch[:, members],
+                                                    OFF_BRANCH_WEIGHT, 0.0))
         for col_k, (a, f) in enumerate(zip(members, fits)):
             polys[a] = MusclePolynomial(span, f.exponents, f.coefficients)
             report[geo.muscle_names[idx[a]]] = {
@@ -340,7 +352,8 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
                 "nonsmooth_fraction": f.nonsmooth_fraction, "moment_arm_weight": f.moment_arm_weight,
                 "moment_arm_source": "computeMomentArm" if use_solver[a] else "-dl/dq (central differences)",
                 "n_train": f.n_train, "n_test": f.n_test,
-                "off_branch_fraction": float(1.0 - branch[:, col_k].mean())}
+                "off_branch_fraction": float(1.0 - valid[:, col_k].mean()),
+                "beyond_jump_fraction": float(beyond[:, a].mean())}
     mus = [geo.muscles[i] for i in idx]
     curve_props = _curve_properties(geo.path)
     return MuscleSet(
@@ -354,6 +367,25 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
         muscle_classes=tuple(m.getConcreteClassName() for m in mus), source=str(geo.path),
         path_bodies=tuple(geo.path_bodies(i) for i in idx),
         curve_properties=tuple(curve_props.get(m.getName(), {}) for m in mus))
+
+
+def _cached(cache_dir, osim_path: Path, tag: str, key, fields: tuple[str, ...], compute) -> tuple:
+    """``compute()`` (a tuple of arrays named ``fields``), stored in and reused from ``cache_dir`` (None: no
+    cache) as ``{tag}_{model}_{hash}.npz``, the hash of the .osim file's content and ``key``."""
+    if cache_dir is None:
+        return compute()
+    digest = hashlib.sha1(osim_path.read_bytes() + repr(key).encode()).hexdigest()[:16]
+    cache = Path(cache_dir) / f"{tag}_{osim_path.stem}_{digest}.npz"
+    if cache.is_file():
+        with np.load(cache) as z:
+            return tuple(z[f] for f in fields)
+    data = compute()
+    from takeoff.fileio import atomic_path
+
+    with atomic_path(cache) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **dict(zip(fields, data)))
+    return data
 
 
 def _curve_properties(osim_path: Path) -> dict[str, dict[str, dict[str, float]]]:
@@ -464,14 +496,51 @@ def path_discontinuities(osim_path: str | Path, muscle_names: list[str], coordin
         which = np.nonzero(check[k])[0]
         if not len(which):
             continue
-        sub = [idx[a] for a in which]
-        n_steps = max(2, int(np.ceil(np.max(np.abs(q[k] - start)) / step)))
-        ls = []
-        for t in np.arange(n_steps + 3) / n_steps:  # two steps past the pose: a kink at the pose counts too
-            geo.set_pose(coordinate_names, start + t * (q[k] - start))
-            ls.append(geo.lengths(sub))
-        d2 = np.diff(np.array(ls), n=2, axis=0)
+        d2 = _walk_second_differences(geo, [idx[a] for a in which], coordinate_names, start, q[k], step)
         flags[k, which] = np.any(np.abs(d2) > jump, axis=0)
+    geo.reset()
+    return flags
+
+
+def _walk_second_differences(geo: OsimGeometry, sub: list[int], coordinate_names: list[str], start: np.ndarray,
+                             target: np.ndarray, step: float, past: int = 2) -> np.ndarray:
+    """Second differences (steps, len(sub)) m of OpenSim's lengths along the straight line from ``start`` to
+    ``target`` (and ``past`` steps on: a kink at the target counts too), in steps of at most ``step``."""
+    n_steps = max(2, int(np.ceil(np.max(np.abs(target - start), initial=0.0) / step)))
+    ls = []
+    for t in np.arange(n_steps + 1 + past) / n_steps:
+        geo.set_pose(coordinate_names, start + t * (target - start))
+        ls.append(geo.lengths(sub))
+    return np.diff(np.array(ls), n=2, axis=0)
+
+
+def _beyond_jumps(geo: OsimGeometry, idx: list[int], check: np.ndarray, coords: list[str], q: np.ndarray,
+                  start: np.ndarray, show_progress: bool) -> np.ndarray:
+    """(n, m) bool: True where the straight walk from the default pose ``start`` to sample ``q[k]`` crosses a
+    jump or kink of muscle ``a``'s OpenSim path (a second difference of its length above ``RAY_JUMP`` at steps
+    of ``RAY_STEP``, confirmed above ``FINE_JUMP`` at steps of ``FINE_STEP``); only muscles with ``check[a]``.
+    The samples left are those OpenSim's path reaches smoothly from the default pose along a straight line: one
+    smooth branch, even where a jump surface has edges that neighbouring samples can go round
+    (``path_branches.default_branch`` cannot separate those)."""
+    from takeoff.progress import progress
+
+    cols = np.flatnonzero(check)
+    flags = np.zeros((len(q), len(idx)), dtype=bool)
+    if not len(cols):
+        return flags
+    sub = np.array([idx[a] for a in cols])
+    for k in progress(range(len(q)), len(q), f"walking {len(cols)} muscle paths from the default pose",
+                      enabled=show_progress):
+        target = q[k]
+        n_steps = max(2, int(np.ceil(np.max(np.abs(target - start), initial=0.0) / RAY_STEP)))
+        d2 = _walk_second_differences(geo, list(sub), coords, start, target, RAY_STEP)
+        for i in np.flatnonzero(np.any(np.abs(d2) > RAY_JUMP, axis=1)):  # look again, finely, at [t_i, t_i+2]
+            hit = np.flatnonzero((np.abs(d2[i]) > RAY_JUMP) & ~flags[k, cols])
+            if not len(hit):
+                continue
+            a, b = start + (i / n_steps) * (target - start), start + ((i + 2) / n_steps) * (target - start)
+            fine = _walk_second_differences(geo, list(sub[hit]), coords, a, b, FINE_STEP, past=0)
+            flags[k, cols[hit]] = np.any(np.abs(fine) > FINE_JUMP, axis=0)
     geo.reset()
     return flags
 

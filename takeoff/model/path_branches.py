@@ -17,12 +17,13 @@ MIN_SHARE = 0.5       # a branch holding fewer samples than this is not trusted:
 
 
 def default_branch(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale: np.ndarray,
-                   start: np.ndarray, neighbours: int = 8) -> np.ndarray:
+                   start: np.ndarray, neighbours: int = 8, return_broken: bool = False):
     """(n, m) bool: the samples on the branch of each muscle's path that holds the sample nearest ``start``.
 
     x: (n, v) normalised coordinates of the samples (q = centre + scale * x); lengths (n, m) m; moment_arms
     (n, m, v) m (``-dl/dq``); scale (v,); start (v,) normalised default pose. Muscles whose branch would hold
     fewer than half of the samples keep all of them (the test cannot tell a branch from coarse sampling there).
+    return_broken: also return (m,) int, how many neighbour pairs of each muscle break the trapezoid rule.
     """
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
@@ -31,9 +32,10 @@ def default_branch(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, 
     x = np.asarray(x, float)
     n, m = lengths.shape
     out = np.ones((n, m), dtype=bool)
+    broken = np.zeros(m, dtype=int)
     k = min(neighbours, n - 1)
     if k < 1 or x.shape[1] == 0:
-        return out
+        return (out, broken) if return_broken else out
     tree = cKDTree(x)
     _, nb = tree.query(x, k=k + 1)
     i, j = np.repeat(np.arange(n), k), nb[:, 1:].ravel()
@@ -44,9 +46,10 @@ def default_branch(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, 
         miss = np.abs(lengths[j, a] - lengths[i, a] - predicted)
         tol = max(JUMP_FLOOR, JUMP_FACTOR * float(np.median(miss)))
         ok = miss < tol
+        broken[a] = int((~ok).sum())
         graph = coo_matrix((np.ones(int(ok.sum())), (i[ok], j[ok])), shape=(n, n))
         _, label = connected_components(graph, directed=False)
         branch = label == label[first]
         if branch.mean() >= MIN_SHARE:
             out[:, a] = branch
-    return out
+    return (out, broken) if return_broken else out

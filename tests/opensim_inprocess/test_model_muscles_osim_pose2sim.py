@@ -11,6 +11,7 @@ from conftest import requires_opensim
 pytestmark = requires_opensim
 
 N_SAMPLES = 400
+MIN_PASSING = 22  # of the 34 acceptance muscles (24 measured with these 400 samples; 30+ with the benchmark's 1500)
 MODEL = "models/Model_Pose2Sim_muscles_flex.osim"
 
 
@@ -40,6 +41,9 @@ def test_lengths_and_moment_arms_match_opensim(checked):
     for n, r in res.items():  # wherever the limits are missed, OpenSim's own path jumps or kinks
         if not (r["length_rms"] < 1e-3 and r["moment_arm_rms"] < 2e-3):
             assert r["n_discontinuous"] > 0, n
+    passing = sorted(n for n, r in res.items() if r["length_rms"] < 1e-3 and r["moment_arm_rms"] < 2e-3)
+    print(f"{len(passing)} of 34 within 1 mm / 2 mm RMS on smooth poses:", passing)
+    assert len(passing) >= MIN_PASSING, passing
     for side in ("_r", "_l"):  # the hamstrings and the ankle muscles are smooth and fit well on this model too
         for name in ("bflh", "semimem", "semiten", "soleus", "tibant"):
             assert res[name + side]["length_rms"] < 1e-3 and res[name + side]["moment_arm_rms"] < 2e-3
