@@ -142,7 +142,8 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
               seed: int = 0, min_rows_per_term: float = 3.0, max_terms: int = 500,
               inconsistent: np.ndarray | None = None, sufficient: float | None = SUFFICIENT,
               valid: np.ndarray | None = None,
-              off_branch_weight: float | np.ndarray = OFF_BRANCH_WEIGHT) -> list[PolynomialFit]:
+              off_branch_weight: float | np.ndarray = OFF_BRANCH_WEIGHT,
+              off_branch_moment_arm_weight: float | np.ndarray = 0.0) -> list[PolynomialFit]:
     """Fit polynomials for muscles that span the same coordinates (so share one design matrix).
 
     x: (n, v) normalised coordinates; lengths: (n, m) musculotendon lengths (m); moment_arms: (n, m, v) moment
@@ -164,7 +165,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     one branch of a path that OpenSim switches between); the others count as not smooth in the report and enter
     the fit with their lengths only, weighted ``off_branch_weight`` (residuals x its square root), which keeps the
     polynomial near OpenSim's lengths there instead of extrapolating freely (0: left out; an (n, m) array: a
-    weight per sample and muscle).
+    weight per sample and muscle); ``off_branch_moment_arm_weight`` the same for their moment arms (default 0).
     """
     x = np.asarray(x, float)
     lengths = np.asarray(lengths, float)
@@ -181,7 +182,8 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     n_rows = len(train) * (1 + v)
     weights = tuple(np.atleast_1d(moment_arm_weight).tolist())
     valid = np.ones((n, m), bool) if valid is None else np.asarray(valid, bool)
-    off_branch_weight = np.broadcast_to(np.asarray(off_branch_weight, float), (n, m))
+    off_branch_weight = np.stack([np.broadcast_to(np.asarray(w, float), (n, m))
+                                  for w in (off_branch_weight, off_branch_moment_arm_weight)])  # (2, n, m)
     for degree in degrees:
         exps = monomial_exponents(v, degree)
         if exps.shape[0] * min_rows_per_term > n_rows or exps.shape[0] > max_terms:
@@ -212,14 +214,15 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
     coef = _solve(a_blocks, b_blocks)  # (n_terms, m)
     vt = valid[train]
     partial = ~vt.all(axis=0)
-    off = np.where(vt, 0.0, off_branch_weight[train])  # (n_train, m)
+    off = np.where(vt, 0.0, off_branch_weight[:, train])  # (2, n_train, m): lengths, moment arms
 
-    def rows(keep, k):  # weights: 1 where kept, 0 for trimmed outliers; off the branch, lengths only (their
-        # central-difference moment arms may straddle the jump) with off_branch_weight
-        if not off[:, k].any():
+    def rows(keep, k):  # weights: 1 where kept, 0 for trimmed outliers; off the branch, off_branch_weight for
+        # lengths and off_branch_moment_arm_weight for moment arms (central differences may straddle the jump)
+        if not off[:, :, k].any():
             return keep
         w = np.tile(keep.astype(float), (len(a_blocks), 1))
-        w[0] += off[:, k]
+        w[0] += off[0, :, k]
+        w[1:] += off[1, :, k]
         return w
 
     for k in np.flatnonzero(partial):  # muscles fitted on part of the samples only

@@ -35,7 +35,9 @@ RAY_STEP = 0.02  # rad (or m): step of the walk from the default pose to each sa
 RAY_JUMP = 3e-4  # m: ... where a second difference of the length above this is looked at again in steps of
 FINE_STEP = 0.005  # rad (or m), and is a jump or kink if it exceeds FINE_JUMP there: the criterion of
 FINE_JUMP = 1e-4  # m  ``path_discontinuities`` (steep but smooth paths pass; a coarse step alone would flag them)
-RAY_DEGREE_BONUS = 4  # higher degrees tried for groups holding a muscle with samples beyond a jump
+RAY_DEGREE_BONUS = 4  # higher degrees tried for groups of 3+ coordinates holding a muscle with samples beyond a jump
+OFF_BRANCH_MOMENT_ARM_WEIGHT_1D = 0.003  # over one coordinate the samples beyond a kink lie at a range end: their
+# moment arms enter too, lightly, so the polynomial cannot swing there (lengths alone: 500 mm at knee 2.7 rad)
 _UNBOUNDED = 1000.0
 
 
@@ -336,13 +338,14 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
         valid = branch[:, members] & ~beyond[:, members]
         thin = valid.mean(axis=0) < MIN_SHARE  # too few samples reached smoothly: the neighbour test alone
         valid[:, thin] = branch[:, members][:, thin]
-        top = _max_degree(len(sp), degree) + (RAY_DEGREE_BONUS if beyond[:, members].any() else 0)
+        top = _max_degree(len(sp), degree) + (RAY_DEGREE_BONUS if len(sp) >= 3 and beyond[:, members].any() else 0)
         weights = (1.0, 0.3, 0.1) if any(use_solver[a] for a in members) else 1.0
         fits = fit_group(x[:, sp], lengths[:, members], arms[:, members][:, :, sp], scale[sp],
                          degrees=tuple(range(2, top + 1)), moment_arm_weight=weights,
                          seed=seed, inconsistent=np.array([use_solver[a] for a in members]), valid=valid,
-                         off_branch_weight=np.where(beyond[:, members] & branch[:, members],
-                                                    OFF_BRANCH_WEIGHT, 0.0))
+                         off_branch_weight=np.where(beyond[:, members] & branch[:, members], OFF_BRANCH_WEIGHT, 0.0),
+                         off_branch_moment_arm_weight=np.where(beyond[:, members] & branch[:, members] & (len(sp) == 1),
+                                                               OFF_BRANCH_MOMENT_ARM_WEIGHT_1D, 0.0))
         for col_k, (a, f) in enumerate(zip(members, fits)):
             polys[a] = MusclePolynomial(span, f.exponents, f.coefficients)
             report[geo.muscle_names[idx[a]]] = {
