@@ -124,6 +124,32 @@ def test_fit_trims_discontinuous_poses():
     assert f.length_rms_all > 1e-3  # the jump is reported, not hidden
 
 
+def test_screened_muscles_keep_their_fast_smooth_turns():
+    """A smooth path whose moment arm turns from -50 to +50 mm within a tenth of the range (a wrap surface
+    engaging, as OpenSim's iliacus at high hip flexion): the trimming rule takes poses near the turn for path
+    failures and leaves them out; a screened muscle (its samples known to be smooth) keeps them, is scored on
+    every held-out pose, and is closer to the path over the whole range."""
+    def path(x):
+        w, c = 0.1, 0.7
+        return 0.3 - 0.05 * w * np.log(np.cosh((x - c) / w)), (0.05 * np.tanh((x - c) / w))[:, :, None]
+
+    rng = np.random.default_rng(5)
+    x = rng.uniform(-1, 1, size=(1200, 1))
+    lengths, arms = path(x)
+    kw = dict(degrees=tuple(range(2, 7)))
+    trimmed = fit_group(x, lengths, arms, np.ones(1), **kw)[0]
+    screened = fit_group(x, lengths, arms, np.ones(1), screened=np.ones(1, bool), **kw)[0]
+    assert trimmed.nonsmooth_fraction > 0.02 and screened.nonsmooth_fraction == 0.0
+    assert screened.moment_arm_rms == screened.moment_arm_rms_all  # every held-out pose counted
+    xe = np.linspace(-1, 1, 2001)[:, None]
+    _, arms_e = path(xe)
+
+    def rms(f):
+        return np.sqrt(np.mean((-(design_matrices(xe, f.exponents)[1][0] @ f.coefficients) - arms_e[:, 0, 0]) ** 2))
+
+    assert rms(screened) < 0.8 * rms(trimmed), (rms(screened), rms(trimmed))
+
+
 def test_evaluate_matches_known_geometry(ms):
     rng = np.random.default_rng(10)
     q = rng.uniform(RANGES[:, 0], RANGES[:, 1], size=(200, 3))

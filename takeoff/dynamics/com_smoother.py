@@ -372,8 +372,8 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     known. X and Z thus have only their start position and velocity free over the whole clip, and their
     residuals measure the reconstruction error, which is correlated with the Y error (the cameras' depth
     error has components on all axes): a generalised least-squares fit with per-frame 3x3 noise covariance
-    uses that. noise_covariance: (n, 3, 3) known up to a factor (``calibration.triangulation.point_covariance``), or None =
-    one 3x3 covariance estimated from the residuals (``iterations`` refits), times noise_scale (n,) if given
+    uses that. noise_covariance: (n, 3, 3) known up to a factor (``calibration.triangulation.point_covariance``),
+    or None = one 3x3 covariance estimated from the residuals (``iterations`` refits), times noise_scale (n,) if given
     (relative variance per frame, e.g. the trace of ``point_covariance``: farther = noisier).
     time (n,) s; c_raw (n, 3) m (NaN = missing); contact (n,) or (n, 2) bool; known_acceleration (n, 3) or
     (3,) m/s^2 = gravity + known external force / mass (``flight_acceleration``); mu: friction coefficient.

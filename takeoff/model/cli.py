@@ -19,7 +19,8 @@ def register(subparsers) -> None:
     imp.add_argument("--check-poses", type=int, default=200,
                      help="random poses for the comparison with OpenSim stored in the import report (0: skip)")
     imp.add_argument("--cache-dir", default=None, metavar="DIR",
-                     help="keep the sampled OpenSim muscle paths here and reuse them on the next import")
+                     help="keep the sampled OpenSim muscle paths and the walks that screen them for jumps here, "
+                          "and reuse them on the next import")
     imp.set_defaults(func=_import)
 
     info = sub.add_parser("info", help="bodies, coordinates, muscles, mass, sites of a model file")

@@ -143,7 +143,8 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
               inconsistent: np.ndarray | None = None, sufficient: float | None = SUFFICIENT,
               valid: np.ndarray | None = None,
               off_branch_weight: float | np.ndarray = OFF_BRANCH_WEIGHT,
-              off_branch_moment_arm_weight: float | np.ndarray = 0.0) -> list[PolynomialFit]:
+              off_branch_moment_arm_weight: float | np.ndarray = 0.0,
+              screened: np.ndarray | None = None) -> list[PolynomialFit]:
     """Fit polynomials for muscles that span the same coordinates (so share one design matrix).
 
     x: (n, v) normalised coordinates; lengths: (n, m) musculotendon lengths (m); moment_arms: (n, m, v) moment
@@ -166,6 +167,12 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     the fit with their lengths only, weighted ``off_branch_weight`` (residuals x its square root), which keeps the
     polynomial near OpenSim's lengths there instead of extrapolating freely (0: left out; an (n, m) array: a
     weight per sample and muscle); ``off_branch_moment_arm_weight`` the same for their moment arms (default 0).
+    screened: (m,) bool, muscles whose ``valid`` samples are already known to lie on OpenSim's smooth path (the
+    import's walk from the default pose): they are scored on every valid held-out pose (none is taken for a path
+    failure), and the fit before trimming competes with the trimmed one. Trimming drops exactly the poses where
+    a smooth path turns fastest (the psoas flexion moment arm turning from +50 to -50 mm within 0.3 rad of hip
+    flexion), but also failures the walk cannot see (the obliques' coupled lumbar paths): the held-out error
+    over every valid pose decides.
     """
     x = np.asarray(x, float)
     lengths = np.asarray(lengths, float)
@@ -184,6 +191,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     valid = np.ones((n, m), bool) if valid is None else np.asarray(valid, bool)
     off_branch_weight = np.stack([np.broadcast_to(np.asarray(w, float), (n, m))
                                   for w in (off_branch_weight, off_branch_moment_arm_weight)])  # (2, n, m)
+    screened = np.zeros(m, bool) if screened is None else np.asarray(screened, bool)
     for degree in degrees:
         exps = monomial_exponents(v, degree)
         if exps.shape[0] * min_rows_per_term > n_rows or exps.shape[0] > max_terms:
@@ -192,7 +200,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
         for w in weights:
             _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, w, best, best_score,
                         np.zeros(m, bool) if inconsistent is None else np.asarray(inconsistent, bool),
-                        -np.inf if sufficient is None else sufficient, valid, off_branch_weight)
+                        -np.inf if sufficient is None else sufficient, valid, off_branch_weight, screened)
         if sufficient is not None and np.all(best_score <= sufficient):
             break  # every muscle settled: higher degrees would not be kept
     if any(b is None for b in best):
@@ -204,7 +212,7 @@ GROSS = 0.02  # m: length errors above this are path failures, left out when sco
 
 
 def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, moment_arm_weight, best, best_score,
-                inconsistent, sufficient, valid, off_branch_weight):
+                inconsistent, sufficient, valid, off_branch_weight, screened):
     """Fit one degree and weight for all muscles of a group; keep it per muscle where it scores best."""
     v = x.shape[1]
     degree = int(exps.sum(axis=1).max(initial=0))
@@ -227,10 +235,11 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
 
     for k in np.flatnonzero(partial):  # muscles fitted on part of the samples only
         coef[:, k] = _solve(a_blocks, [blk[:, k:k + 1] for blk in b_blocks], rows(vt[:, k], k))[:, 0]
-    if inconsistent.any():
+    untrimmed = inconsistent | screened  # the fit before trimming is a candidate too, scored on all valid poses
+    if untrimmed.any():
         _keep_best(degree, exps, coef.copy(), vals, ders, lengths, moment_arms, scale, test, None,
                    moment_arm_weight, len(train), best, best_score, inconsistent, sufficient, valid,
-                   only=inconsistent)
+                   only=untrimmed)
     r, _, _ = _pose_residuals(vals[train], ders[:, train], coef, lengths[train], moment_arms[train], scale)
     r = np.where(vt, r, np.nan)  # NaN: never kept, never counted in the threshold
     thr = _threshold(r)
@@ -247,8 +256,8 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
                 break
             r[:, k], thr[k] = rk[:, 0], thr_k
         coef[:, k] = ck[:, 0]
-    _keep_best(degree, exps, coef, vals, ders, lengths, moment_arms, scale, test, thr, moment_arm_weight, len(train),
-               best, best_score, inconsistent, sufficient, valid)
+    _keep_best(degree, exps, coef, vals, ders, lengths, moment_arms, scale, test, np.where(screened, np.inf, thr),
+               moment_arm_weight, len(train), best, best_score, inconsistent, sufficient, valid)
 
 
 def _keep_best(degree, exps, coef, vals, ders, lengths, moment_arms, scale, test, thr, moment_arm_weight, n_train,

@@ -11,6 +11,12 @@ from the default pose: those on the default's branch (``path_branches.default_br
 the default pose also reaches without a jump (``_beyond_jumps``). Samples beyond such a jump enter with their
 lengths at a small weight (``muscle_fit.OFF_BRANCH_WEIGHT``: no free extrapolation there; samples on a separate
 branch, which the polynomial extrapolates well, are left out); the fit report gives the share left out.
+Where a walk has screened a muscle's samples and no separate branch is left out (``fit_group(screened=)``), its
+fit before outlier trimming competes with the trimmed one on every valid held-out sample, so the fit can follow
+paths that turn fast but smoothly (psoas at high hip flexion, the left bfsh next to its knee kink). Muscles with a
+separate branch (over ``SEPARATE_BRANCH`` of their samples: the gastrocnemii) keep the trimming alone; otherwise a
+higher degree is chosen, which extrapolates the left-out branch wildly (gasmed_r -154 mm at full knee flexion,
+OpenSim +18 mm).
 Locked coordinates (and coordinates not in ``coordinate_names``) stay at their default values.
 
 ``opensim`` is imported inside the functions only (it must never share a process with casadi).
@@ -35,6 +41,7 @@ RAY_STEP = 0.02  # rad (or m): step of the walk from the default pose to each sa
 RAY_JUMP = 3e-4  # m: ... where a second difference of the length above this is looked at again in steps of
 FINE_STEP = 0.005  # rad (or m), and is a jump or kink if it exceeds FINE_JUMP there: the criterion of
 FINE_JUMP = 1e-4  # m  ``path_discontinuities`` (steep but smooth paths pass; a coarse step alone would flag them)
+SEPARATE_BRANCH = 0.05  # share of samples on another branch (path_branches) above which a muscle is not screened
 RAY_DEGREE_BONUS = 4  # higher degrees tried for groups of 3+ coordinates holding a muscle with samples beyond a jump
 OFF_BRANCH_MOMENT_ARM_WEIGHT_1D = 0.003  # over one coordinate the samples beyond a kink lie at a range end: their
 # moment arms enter too, lightly, so the polynomial cannot swing there (lengths alone: 500 mm at knee 2.7 rad)
@@ -345,7 +352,9 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
                          seed=seed, inconsistent=np.array([use_solver[a] for a in members]), valid=valid,
                          off_branch_weight=np.where(beyond[:, members] & branch[:, members], OFF_BRANCH_WEIGHT, 0.0),
                          off_branch_moment_arm_weight=np.where(beyond[:, members] & branch[:, members] & (len(sp) == 1),
-                                                               OFF_BRANCH_MOMENT_ARM_WEIGHT_1D, 0.0))
+                                                               OFF_BRANCH_MOMENT_ARM_WEIGHT_1D, 0.0),
+                         screened=check[members] & ~thin
+                         & (1.0 - branch[:, members].mean(axis=0) < SEPARATE_BRANCH))
         for col_k, (a, f) in enumerate(zip(members, fits)):
             polys[a] = MusclePolynomial(span, f.exponents, f.coefficients)
             report[geo.muscle_names[idx[a]]] = {
@@ -482,10 +491,11 @@ def path_discontinuities(osim_path: str | Path, muscle_names: list[str], coordin
     """(n, m) bool: True where OpenSim's own path is not smooth between the default pose and pose ``q[k]``.
 
     Walks the straight line from the default pose (clipped to the ranges) to each pose (and two steps on) in
-    steps of at most ``step`` (rad or m) and flags a muscle whose length has a second difference above ``jump`` (m): a jump in
-    length (path-wrapping switch) or in moment arm (a kink: moment arm changing by > 2 jump / step = 40 mm within
-    one step) that no smooth geometry model can follow. A smooth path's second difference there is
-    ``l'' step**2``, a few micrometres. check: optional (n, m) bool, which pairs to examine (others False).
+    steps of at most ``step`` (rad or m) and flags a muscle whose length has a second difference above ``jump``
+    (m): a jump in length (path-wrapping switch) or in moment arm (a kink: moment arm changing by
+    > 2 jump / step = 40 mm within one step) that no smooth geometry model can follow. A smooth path's second
+    difference there is ``l'' step**2``, a few micrometres. check: optional (n, m) bool, which pairs to examine
+    (others False).
     """
     geo = OsimGeometry(osim_path)
     pos = {n: i for i, n in enumerate(geo.muscle_names)}
@@ -554,7 +564,8 @@ TARGET_MUSCLES = ("glmax1", "glmax2", "glmax3", "bflh", "bfsh", "semimem", "semi
 
 
 def compare_with_opensim(muscle_set: MuscleSet, osim_path: str | Path, muscle_names: list[str] | None = None,
-                         n_poses: int = 200, seed: int = 1, self_consistency: bool = False) -> dict[str, dict[str, float]]:
+                         n_poses: int = 200, seed: int = 1,
+                         self_consistency: bool = False) -> dict[str, dict[str, float]]:
     """Fitted geometry vs OpenSim at ``n_poses`` uniform random poses within the joint ranges.
 
     Poses vary every coordinate the chosen muscles span (others at their defaults). Per muscle (metres):

@@ -11,7 +11,7 @@ from conftest import requires_opensim
 pytestmark = requires_opensim
 
 N_SAMPLES = 400
-MIN_PASSING = 22  # of the 34 acceptance muscles (24 measured with these 400 samples; 30+ with the benchmark's 1500)
+MIN_PASSING = 22  # of the 34 acceptance muscles (24 measured with these 400 samples; 32 with the benchmark's 1500)
 MODEL = "models/Model_Pose2Sim_muscles_flex.osim"
 
 
