@@ -25,7 +25,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "takeoff" / "model" / "data" / "default_model.json"))
     ap.add_argument("--no-muscles", action="store_true", help="skeleton only (muscles: null)")
     ap.add_argument("--check-poses", type=int, default=200)
-    ap.add_argument("--cache-dir", default=None, help="keep the sampled muscle paths (and their jump walks) here and reuse them")
+    ap.add_argument("--cache-dir", default=None,
+                    help="keep the sampled muscle paths (and their jump walks) here and reuse them")
     args = ap.parse_args(argv)
     from takeoff.model import import_osim, save_model
 

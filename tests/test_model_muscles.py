@@ -127,8 +127,8 @@ def test_fit_trims_discontinuous_poses():
 def test_screened_muscles_keep_their_fast_smooth_turns():
     """A smooth path whose moment arm turns from -50 to +50 mm within a tenth of the range (a wrap surface
     engaging, as OpenSim's iliacus at high hip flexion): the trimming rule takes poses near the turn for path
-    failures and leaves them out; a screened muscle (its samples known to be smooth) keeps them, is scored on
-    every held-out pose, and is closer to the path over the whole range."""
+    failures and leaves them out; for a screened muscle (its samples known to be smooth) the untrimmed fit
+    competes on every held-out pose, wins here, and is closer to the path over the whole range."""
     def path(x):
         w, c = 0.1, 0.7
         return 0.3 - 0.05 * w * np.log(np.cosh((x - c) / w)), (0.05 * np.tanh((x - c) / w))[:, :, None]
