@@ -3,9 +3,11 @@
     python benchmarks/bench_muscles_speed.py [--muscles FILE.json] [--threads 1]
 
 FILE.json: a MuscleSet.to_dict() (or a model file holding one under "muscles"); without it the default model's
-muscles are used (takeoff.model.load_model()). Prints microseconds per pose for 1, 10, 100 and 1000 poses per
-call, and the time of a trivial numpy operation as a load indicator (~0.4 us on an idle core): the shared
-2-core development machine is usually loaded, so compare against that.
+muscles are used (takeoff.model.load_model()). Prints microseconds per pose for 1, 10, 32, 100 and 1000 poses per
+call, which code runs them (up to 32 poses: the compiled kernel takeoff.model._muscle_kernel where it was built,
+with its instruction set; more: the NumPy batch plan), the one-pose NumPy plan for comparison, and the time of a
+trivial numpy operation as a load indicator (~0.4 us on an idle core): the shared 2-core development machine is
+usually loaded, so compare against that.
 """
 from __future__ import annotations
 
@@ -56,8 +58,16 @@ def main(argv=None) -> int:
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}; "
           f"load indicator (small numpy add, wall / CPU): "
           f"{' / '.join(f'{v * 1e6:.2f}' for v in _rate(lambda: a + a, 0.3))} us (idle core: ~0.4 us)")
+    from takeoff.model import muscle_evaluation
+
+    kernel = muscle_evaluation._muscle_kernel
+    print("compiled kernel: " + (f"built, {kernel.instruction_set}" if kernel is not None else
+                                 "NOT built (NumPy runs every call; reinstall with a C compiler: pip install -e .)"))
     print("us per pose, wall / CPU:")
-    for n in (1, 10, 100, 1000):
+    numpy_plan = muscle_evaluation.SinglePosePlan(ms, ms._plan.ma_dst, kernel=False)
+    t, tc = _rate(lambda: numpy_plan.outputs(q[0]))
+    print(f"  one pose, NumPy plan's arithmetic alone (what runs without the kernel): {t * 1e6:8.1f} / {tc * 1e6:7.1f}")
+    for n in (1, 10, 32, 100, 1000):
         qq = q[:n]
         t, tc = _rate(lambda: ms.evaluate(qq))
         u, uc = _rate(lambda: ms.evaluate_compact(qq))

@@ -340,8 +340,9 @@ def _with_curve_properties(ms: MuscleSet, curve_properties) -> MuscleSet:
 
 
 def test_single_pose_plan_is_thread_safe():
-    """The one-pose plan keeps its work arrays per thread: poses evaluated at once in several threads give the
-    batch results, and a returned array is not overwritten by the next call."""
+    """The one-pose and the batch plans keep their work arrays per thread: poses evaluated at once in several
+    threads, one or several per call, give the batch results, and a returned array is not overwritten by the
+    next call."""
     from concurrent.futures import ThreadPoolExecutor
 
     from takeoff.model import load_model
@@ -358,6 +359,15 @@ def test_single_pose_plan_is_thread_safe():
     with ThreadPoolExecutor(4) as pool:
         got = list(pool.map(one, range(len(q))))
     np.testing.assert_allclose(np.array(got), lengths, rtol=0, atol=1e-13)
+
+    def batch(i):  # 8 poses (the compiled kernel where built) and 40 (the batch plan's per-thread buffers)
+        rows = [(i * 8 + np.arange(8)) % len(q), (i * 40 + np.arange(40)) % len(q)]
+        return [(r, [ms.evaluate_compact(q[r]) for _ in range(5)][-1][0]) for r in rows]
+
+    with ThreadPoolExecutor(4) as pool:
+        for pairs in pool.map(batch, range(16)):
+            for rows, got_rows in pairs:
+                np.testing.assert_allclose(got_rows, lengths[rows], rtol=0, atol=1e-13)
     first = ms.evaluate(q[0])[0]
     ms.evaluate(q[1])
     np.testing.assert_allclose(first, lengths[0], rtol=0, atol=1e-13)

@@ -2,13 +2,14 @@
 
 Both plans give the same numbers (to round-off) in different orders of work:
 
-- ``BatchPlan`` (many poses per call): the coefficients of every length and moment-arm polynomial in one
-  matrix per group of muscles, multiplied with the monomials of a chunk of poses (one large GEMM per group).
-- ``SinglePosePlan`` (one pose per call, where NumPy's per-call overhead and reading the coefficients dominate):
-  only the length coefficients are stored; the moment arms come from the same matrix product applied to the
-  monomials' derivatives (one small 2-D product per group).
-
-NumPy only.
+- ``BatchPlan`` (more than 32 poses per call): the coefficients of every length and moment-arm polynomial in
+  one matrix per group of muscles, multiplied with the monomials of a chunk of poses (one large GEMM per group).
+- ``SinglePosePlan`` (up to 32 poses per call, where NumPy's per-call overhead and reading the coefficients
+  dominate): only the length coefficients are stored; the moment arms come from the same matrix product applied
+  to the monomials' derivatives (one small 2-D product per group). Its arithmetic runs, pose by pose, in a small
+  C extension, ``takeoff.model._muscle_kernel`` (``_muscle_kernel.c``, built by ``pip install`` through
+  setup.py), where that was built; otherwise in NumPy (one pose per call), with the same numbers to round-off
+  (``SinglePosePlan.uses_kernel`` says which).
 """
 from __future__ import annotations
 
@@ -17,6 +18,11 @@ import threading
 import numpy as np
 
 from takeoff.model.muscle_fit import monomial_exponents, n_monomials
+
+try:  # the compiled one-pose kernel; an optional extension (setup.py), so NumPy stands in where it is missing
+    from takeoff.model import _muscle_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _muscle_kernel = None
 
 
 CALL_COST = 3000  # multiply-adds that one more NumPy call costs (a few microseconds), for span_groups' banding
@@ -120,17 +126,40 @@ class BatchPlan:
         self.ma_dst = np.array(ma_dst, dtype=np.int64)
 
     def outputs(self, q: np.ndarray) -> np.ndarray:
-        """(n_out, n) stacked group outputs: lengths and spanned-pair moment arms (see length_pos / ma_src)."""
+        """(n_out, n) stacked group outputs: lengths and spanned-pair moment arms (see length_pos / ma_src).
+
+        Up to ``max_reuse`` poses the monomials and the result live in this thread's work buffers (a large fresh
+        array costs a page fault per 4 KiB on first touch): the returned array is valid until this thread's next
+        call; copy what must outlive it."""
         n = q.shape[0]
         xt = ((q - self.centre) * self.inv_scale).T  # (c, n)
-        mono = np.empty((self.n_monomials, n))
+        flat_mono, flat_out = self._buffers(n)
+        mono = flat_mono[:self.n_monomials * n].reshape(self.n_monomials, n)
         mono[self.constant_rows] = 1.0
         for rows, parents, coords in self.levels:
             mono[rows] = mono[parents] * xt[coords]
-        out = np.empty((self.n_out, n))
+        out = flat_out[:self.n_out * n].reshape(self.n_out, n)
         for k0, k1, o0, o1, W in self.blocks:
             np.matmul(W, mono[k0:k1], out=out[o0:o1])
         return out
+
+    max_reuse = 128  # poses per call up to which outputs() works in per-thread buffers (MuscleSet's chunk)
+
+    def _buffers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Flat work arrays for n poses: this thread's (made once) up to max_reuse poses, else fresh ones."""
+        if n > self.max_reuse:
+            return np.empty(self.n_monomials * n), np.empty(self.n_out * n)
+        local = self.__dict__.setdefault("_local", threading.local())
+        b = getattr(local, "buffers", None)
+        if b is None:
+            b = (np.empty(self.n_monomials * self.max_reuse), np.empty(self.n_out * self.max_reuse))
+            local.buffers = b
+        return b
+
+    def __getstate__(self):  # picklable (process pools, Dask): the per-thread buffers are not carried
+        state = dict(self.__dict__)
+        state.pop("_local", None)
+        return state
 
 
 class SinglePosePlan:
@@ -147,9 +176,12 @@ class SinglePosePlan:
     degree + 1)), stored most-factors-first so that the t-th factor multiplies a prefix of the array. Work
     arrays and the views into them are made once per thread; the returned array is that thread's buffer, valid
     until its next call.
+
+    kernel: run ``outputs`` in the compiled extension (None: where it is built; False: NumPy; True: the extension,
+    or an ImportError naming the missing build).
     """
 
-    def __init__(self, ms, batch_ma_dst: np.ndarray):
+    def __init__(self, ms, batch_ma_dst: np.ndarray, kernel: bool | None = None):
         c, m = len(ms.coordinate_names), len(ms.names)
         self.centre = ms.coordinate_centre.copy()
         self.inv_scale = 1.0 / ms.coordinate_scale
@@ -210,7 +242,53 @@ class SinglePosePlan:
             if t == 0:  # constant monomials take the table's x^0 = 1
                 idx += [0] * sum(1 for f in factors if not f)
             self.factor_index.append(np.array(idx, dtype=np.int64))
+        if kernel and _muscle_kernel is None:
+            raise ImportError("SinglePosePlan(kernel=True): the C extension takeoff.model._muscle_kernel is not "
+                              "built (reinstall with a C compiler: pip install -e .)")
         self._local = threading.local()
+        self._program, self._constants, self._n_work = self._kernel_arrays(groups, span_degree)
+        self.uses_kernel = bool(_muscle_kernel is not None and kernel is not False and self._program is not None)
+        if self.uses_kernel:  # every entry of the program once; each call then checks the tables only
+            _muscle_kernel.check(self._program, self._constants, self.centre.copy(), np.empty(self._n_work),
+                                 np.empty(self.n_out))
+
+    def _kernel_arrays(self, groups, span_degree) -> tuple[np.ndarray | None, np.ndarray, int]:
+        """(program int32, constants float64, work size): this plan flattened for ``_muscle_kernel.poses``
+        (the layout is documented at the top of _muscle_kernel.c), or (None, ..) where it does not fit the
+        kernel's packing (a span of more than 31 coordinates) or there is nothing to evaluate (no muscles)."""
+        spans = list(dict.fromkeys(span for span, _ in groups))  # groups of one span are consecutive bands
+        if not spans or len(self.centre) == 0:
+            return None, np.empty(0), 0
+        head = [len(self.centre), self.n_out, len(spans), len(groups)]
+        span_table, group_table, tail, w_parts = [], [], [], []
+        off = len(head) + 6 * len(spans) + 4 * len(groups)
+        w0 = g = need_z = 0
+        for span in spans:
+            v = len(span)
+            if v > 31:
+                return None, np.empty(0), 0
+            exps = monomial_exponents(v, span_degree[span])
+            row = {tuple(e): r for r, e in enumerate(exps.tolist())}
+            rec = [0]  # monomial r = monomial parent * x_j, packed parent << 5 | j (the constant first)
+            for e in exps.tolist()[1:]:
+                j = max(jj for jj in range(v) if e[jj] > 0)
+                parent = list(e)
+                parent[j] -= 1
+                rec.append(row[tuple(parent)] << 5 | j)
+            g0 = g
+            while g < len(groups) and groups[g][0] == span:
+                _, n_terms, _, o0, W = self.groups[g]
+                group_table += [n_terms, o0, len(W), w0]
+                w_parts.append(W.ravel())
+                w0 += W.size
+                g += 1
+            span_table += [len(exps), v, off + len(tail), off + len(tail) + v, g0, g]
+            tail += list(span) + rec
+            need_z = max(need_z, len(exps) * ((v + 4) // 4 * 4))  # Z rows of 1 + v padded to a multiple of 4
+        program = np.array(head + span_table + group_table + tail, dtype=np.int32)
+        constants = np.concatenate([self.centre, self.inv_scale, *w_parts])
+        program.flags.writeable = constants.flags.writeable = False
+        return program, constants, len(self.centre) + need_z
 
     def __getstate__(self):  # picklable (process pools, Dask): the per-thread buffers are not carried
         state = dict(self.__dict__)
@@ -220,21 +298,28 @@ class SinglePosePlan:
     def __setstate__(self, state):
         self.__dict__.update(state)
         self._local = threading.local()
+        self.uses_kernel = bool(self.uses_kernel and _muscle_kernel is not None)  # where it was unpickled
 
     def _buffers(self):
-        """This thread's work arrays (monomials, Z, outputs) and the 2-D matmul operands in them."""
+        """This thread's work arrays (monomials, Z, outputs, the kernel's work array) and the 2-D matmul operands
+        in them."""
         b = getattr(self._local, "buffers", None)
         if b is None:
-            mono, z, out = np.empty(self.n_monomials), np.empty(self.n_z), np.empty(self.n_out)
+            mono, z, out, work = np.empty(self.n_monomials), np.empty(self.n_z), np.empty(self.n_out), None
+            if self.uses_kernel:
+                work = np.empty(self._n_work)
             views = [(W, z[z0:z0 + n_terms * k].reshape(n_terms, k), out[o0:o0 + len(W) * k].reshape(len(W), k))
                      for z0, n_terms, k, o0, W in self.groups]  # (W, Z view, out view): one np.dot each
-            b = (mono, z, out, views)
+            b = (mono, z, out, views, work)
             self._local.buffers = b
         return b
 
     def outputs(self, q: np.ndarray) -> np.ndarray:
         """(n_out,) lengths and spanned-pair moment arms at one pose q (n_coordinates,)."""
-        mono, z, out, views = self._buffers()
+        mono, z, out, views, work = self._buffers()
+        if self.uses_kernel:
+            _muscle_kernel.poses(self._program, self._constants, np.ascontiguousarray(q, dtype=float), work, out)
+            return out
         x = (q - self.centre) * self.inv_scale
         flat = np.power.outer(x, self.powers).ravel()  # x_j ** e at j * (degree + 1) + e
         np.take(flat, self.factor_index[0], out=mono)
@@ -246,3 +331,12 @@ class SinglePosePlan:
             np.dot(W, zv, out=ov)
         return out
 
+    def outputs_many(self, q: np.ndarray) -> np.ndarray:
+        """(n, n_out) outputs at the poses q (n, n_coordinates), pose after pose in the compiled kernel (only
+        where ``uses_kernel``): a new array, in this plan's output order as ``outputs``."""
+        if not self.uses_kernel:
+            raise RuntimeError("SinglePosePlan.outputs_many needs the compiled kernel (uses_kernel is False)")
+        work = self._buffers()[4]
+        out = np.empty((len(q), self.n_out))
+        _muscle_kernel.poses(self._program, self._constants, np.ascontiguousarray(q, dtype=float), work, out)
+        return out

@@ -21,7 +21,8 @@ import numpy as np
 from takeoff.errors import InputError, ModelError
 from takeoff.model.muscle_evaluation import BatchPlan, SinglePosePlan
 
-_CHUNK = 128  # poses per pass in MuscleSet.evaluate
+_CHUNK = BatchPlan.max_reuse  # poses per pass in MuscleSet.evaluate (the batch plan reuses its buffers up to it)
+_KERNEL_POSES = 32  # up to this many poses per call, the compiled kernel pose by pose beats the batch plan
 PARAMETERS = ("max_isometric_force", "optimal_fiber_length", "tendon_slack_length", "pennation_at_optimal",
               "max_contraction_velocity")
 
@@ -139,13 +140,19 @@ class MuscleSet:
             raise InputError(f"MuscleSet.evaluate: expected q of shape (n, {len(self.coordinate_names)}) "
                              f"({', '.join(self.coordinate_names)}), found {q.shape}")
         n, m, c = len(q2), len(self.names), len(self.coordinate_names)
-        if n == 1:   # one pose: the single-pose plan (NumPy call overhead, not arithmetic, dominates here)
+        if n == 1:   # one pose: the single-pose plan (compiled kernel, or NumPy where it was not built)
             plan1 = self._single()
             out = plan1.outputs(q2[0])
             arms1 = np.zeros(m * c)
             arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
             lengths1, arms1 = out[plan1.length_pos], arms1.reshape(m, c)
             return (lengths1, arms1) if single else (lengths1[None], arms1[None])
+        if n <= _KERNEL_POSES and self._single().uses_kernel:  # a few poses: the compiled kernel, pose by pose
+            plan1 = self._single()
+            out = plan1.outputs_many(q2)
+            arms = np.zeros((n, m * c))
+            arms[:, self._plan.ma_dst] = out[:, plan1.ma_src]  # type: ignore[attr-defined]
+            return out[:, plan1.length_pos], arms.reshape(n, m, c)
         plan = self._plan  # type: ignore[attr-defined]
         lengths_t = np.empty((m, n))  # pose axis last: results are copied as whole rows
         arms_t = np.zeros((m * c, n))
@@ -176,6 +183,10 @@ class MuscleSet:
             out = plan1.outputs(q2[0])
             lengths1, pairs1 = out[plan1.length_pos], out[plan1.ma_src]
             return (lengths1, pairs1) if q.ndim == 1 else (lengths1[None], pairs1[None])
+        if len(q2) <= _KERNEL_POSES and self._single().uses_kernel:
+            plan1 = self._single()
+            out = plan1.outputs_many(q2)
+            return out[:, plan1.length_pos], out[:, plan1.ma_src]
         plan = self._plan  # type: ignore[attr-defined]
         lengths = np.empty((len(q2), len(self.names)))
         pairs = np.empty((len(q2), len(plan.ma_src)))
