@@ -3,4 +3,5 @@ everything else is in pyproject.toml. Without a C compiler the build goes on and
 from setuptools import Extension, setup
 
 setup(ext_modules=[Extension("takeoff.model._muscle_kernel", ["takeoff/model/_muscle_kernel.c"],
-                             extra_compile_args=["-O3", "-std=c99"], optional=True)])
+                             extra_compile_args=["-O3", "-std=c99"], libraries=["m"],
+                             optional=True)])

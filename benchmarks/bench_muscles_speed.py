@@ -64,7 +64,7 @@ def main(argv=None) -> int:
     print("compiled kernel: " + (f"built, {kernel.instruction_set}" if kernel is not None else
                                  "NOT built (NumPy runs every call; reinstall with a C compiler: pip install -e .)"))
     print("us per pose, wall / CPU:")
-    numpy_plan = muscle_evaluation.SinglePosePlan(ms, ms._plan.ma_dst, kernel=False)
+    numpy_plan = muscle_evaluation.SinglePosePlan(ms._blends.view, ms._plan.ma_dst, kernel=False)
     t, tc = _rate(lambda: numpy_plan.outputs(q[0]))
     print(f"  one pose, NumPy plan's arithmetic alone (what runs without the kernel): {t * 1e6:8.1f} / {tc * 1e6:7.1f}")
     for n in (1, 10, 32, 100, 1000):

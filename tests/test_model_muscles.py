@@ -358,7 +358,7 @@ def test_single_pose_plan_is_thread_safe():
 
     with ThreadPoolExecutor(4) as pool:
         got = list(pool.map(one, range(len(q))))
-    np.testing.assert_allclose(np.array(got), lengths, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(np.array(got), lengths, rtol=0, atol=1e-10)  # blended: halves of 10-100 m terms
 
     def batch(i):  # 8 poses (the compiled kernel where built) and 40 (the batch plan's per-thread buffers)
         rows = [(i * 8 + np.arange(8)) % len(q), (i * 40 + np.arange(40)) % len(q)]
@@ -367,10 +367,10 @@ def test_single_pose_plan_is_thread_safe():
     with ThreadPoolExecutor(4) as pool:
         for pairs in pool.map(batch, range(16)):
             for rows, got_rows in pairs:
-                np.testing.assert_allclose(got_rows, lengths[rows], rtol=0, atol=1e-13)
+                np.testing.assert_allclose(got_rows, lengths[rows], rtol=0, atol=1e-10)
     first = ms.evaluate(q[0])[0]
     ms.evaluate(q[1])
-    np.testing.assert_allclose(first, lengths[0], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(first, lengths[0], rtol=0, atol=1e-10)
 
 
 def test_muscle_set_pickles_after_a_single_pose_call():

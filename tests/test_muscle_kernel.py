@@ -68,8 +68,8 @@ def _default_set() -> MuscleSet:
 def test_kernel_gives_the_numpy_plan_to_round_off(which, instruction_set):
     rng = np.random.default_rng(11)
     ms = _random_set(rng) if which == "random" else _default_set()
-    compiled = SinglePosePlan(ms, ms._plan.ma_dst)
-    numpy_plan = SinglePosePlan(ms, ms._plan.ma_dst, kernel=False)
+    compiled = SinglePosePlan(ms._blends.view, ms._plan.ma_dst)  # the plans see blended muscles as two halves
+    numpy_plan = SinglePosePlan(ms._blends.view, ms._plan.ma_dst, kernel=False)
     assert compiled.uses_kernel and not numpy_plan.uses_kernel
     q = rng.uniform(ms.coordinate_centre - ms.coordinate_scale, ms.coordinate_centre + ms.coordinate_scale,
                     size=(30, len(ms.coordinate_names)))
@@ -87,7 +87,7 @@ def test_kernel_gives_the_numpy_plan_to_round_off(which, instruction_set):
 
 def test_kernel_refuses_buffers_that_do_not_match_its_program():
     ms = _random_set(np.random.default_rng(3))
-    plan = SinglePosePlan(ms, ms._plan.ma_dst)
+    plan = SinglePosePlan(ms._blends.view, ms._plan.ma_dst)
     program, constants = plan._program, plan._constants
     q, work, out = ms.coordinate_centre.copy(), np.empty(plan._n_work), np.empty(plan.n_out)
     kernel.poses(program, constants, q, work, out)

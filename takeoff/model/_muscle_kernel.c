@@ -2,7 +2,7 @@
  *
  * Python calls poses(program, constants, q, work, out) with five C-contiguous buffers, laid out by
  * muscle_evaluation.SinglePosePlan._kernel_arrays:
- *   program   int32:   [c, n_res, n_spans, n_groups,
+ *   program   int32:   [c, n_res, n_spans, n_groups, blend_off,
  *                      per span (n_terms, v, coords_off, rec_off, g0, g1), per group (n_terms, o0, n_members, w0),
  *                      then, at coords_off, the span's v coordinate indices and, at rec_off, its n_terms monomial
  *                      entries: parent << 5 | j, monomial r = monomial parent * x_j (entry 0: the constant 1)]
@@ -10,6 +10,10 @@
  *   q         float64 (n, c)  poses, rad / m;  x = (q - centre) * inv_scale
  *   work      float64 at least c + max over spans of n_terms * kp   (x, then one span's Z)
  *   out       float64 (n, n_res): per pose, out[o0 + a * k + j] = sum_t W[a, t] Z[t, j],  k = 1 + v
+ * At blend_off (0: none), blended muscles (muscle_blend): [n_blends, per blend (coordinate, k, below, above,
+ * pair_of_coordinate, n_pairs, n_pairs x (pair_below, pair_above))], out indices of the two halves' lengths and
+ * moment arms, and constants[k], [k + 1] = at, width; after the products the lower half's slots get the blended
+ * muscle: l = l_b + s (l_a - l_b), r = r_b + s (r_a - r_b), r_j -= ds/dq_j (l_a - l_b).
  * Z (n_terms, kp) holds [monomial, -d monomial / dq_1 .. -d monomial / dq_v] in rows padded with zeros to kp, a
  * multiple of 4; its rows come from their parents' by forward differentiation (row r = row parent * x_j, and
  * column 1 + j gains monomial parent * dx_j/dq_j), so it costs one short vector operation per monomial. A span's
@@ -19,6 +23,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -204,18 +209,55 @@ static void one_pose(const int32_t *P, const int32_t *spans, const int32_t *grou
 }
 
 
+/* The blend table at P + off: 0, or -1 where an index leaves its buffer (off 0: no table) */
+static int check_blends(const int32_t *P, Py_ssize_t n_p, int64_t off, int64_t c, int64_t n_res, Py_ssize_t n_c)
+{
+    if (off == 0) return 0;
+    const int32_t *r = P + off, *end = P + n_p;
+    const int64_t nb = r[0];
+    r++;
+    for (int64_t b = 0; b < nb; b++) {
+        if (r + 6 > end) return -1;
+        const int64_t np_ = r[5];
+        if (r[0] < 0 || r[0] >= c || r[1] < 0 || r[1] + 1 >= n_c || np_ < 1 || r + 6 + 2 * np_ > end) return -1;
+        for (int i = 2; i < 5; i++)
+            if (r[i] < 0 || r[i] >= n_res) return -1;
+        for (int64_t i = 0; i < 2 * np_; i++)
+            if (r[6 + i] < 0 || r[6 + i] >= n_res) return -1;
+        r += 6 + 2 * np_;
+    }
+    return 0;
+}
+
+/* The blended muscles of one pose into their lower halves' slots of out (layout at the top of this file) */
+static void blend_pose(const int32_t *r, const double *C, const double *q, double *out)
+{
+    const int64_t nb = r[0];
+    r++;
+    for (int64_t b = 0; b < nb; b++) {
+        const double at = C[r[1]], width = C[r[1] + 1];
+        const double t = tanh((q[r[0]] - at) / width), s = 0.5 + 0.5 * t, ds = (0.5 - 0.5 * t * t) / width;
+        const double diff = out[r[3]] - out[r[2]];
+        out[r[2]] += s * diff;
+        for (int64_t i = 0; i < r[5]; i++) out[r[6 + 2 * i]] += s * (out[r[7 + 2 * i]] - out[r[6 + 2 * i]]);
+        out[r[4]] -= ds * diff;
+        r += 6 + 2 * r[5];
+    }
+}
+
 /* Returns 0, or -1 where the buffers do not match the program (checked before any write). deep: check every
  * entry of the program as well and return without evaluating (check(), once per plan); otherwise the header,
  * the span and the group tables only (a few dozen numbers), then evaluate. */
 static int run(const int32_t *P, Py_ssize_t n_p, const double *C, Py_ssize_t n_c, const double *q, Py_ssize_t n_q,
                double *work, Py_ssize_t n_work, double *out, Py_ssize_t n_out, int deep)
 {
-    if (n_p < 4) return -1;
-    const int64_t c = P[0], n_res = P[1], n_spans = P[2], n_groups = P[3];
-    if (c < 1 || n_res < 0 || n_spans < 0 || n_groups < 0 || n_p < 4 + 6 * n_spans + 4 * n_groups) return -1;
+    if (n_p < 5) return -1;
+    const int64_t c = P[0], n_res = P[1], n_spans = P[2], n_groups = P[3], blend_off = P[4];
+    if (c < 1 || n_res < 0 || n_spans < 0 || n_groups < 0 || n_p < 5 + 6 * n_spans + 4 * n_groups) return -1;
+    if (blend_off < 0 || blend_off >= n_p || check_blends(P, n_p, blend_off, c, n_res, n_c) != 0) return -1;
     const int64_t n_poses = n_q / c;
     if (n_q % c != 0 || n_out != n_poses * n_res || n_c < 2 * c) return -1;
-    const int32_t *spans = P + 4, *groups = spans + 6 * n_spans;
+    const int32_t *spans = P + 5, *groups = spans + 6 * n_spans;
     int64_t need_z = 0, g_next = 0;
     for (int64_t s = 0; s < n_spans; s++) {
         const int32_t *S = spans + 6 * s; /* n_terms, v, coords_off, rec_off, g0, g1 */
@@ -244,8 +286,10 @@ static int run(const int32_t *P, Py_ssize_t n_p, const double *C, Py_ssize_t n_c
     }
     const double *centre = C, *inv_scale = C + c, *W = C + 2 * c;
     double *x = work, *z = work + c;
-    for (int64_t pose = 0; pose < n_poses; pose++, q += c, out += n_res)
+    for (int64_t pose = 0; pose < n_poses; pose++, q += c, out += n_res) {
         one_pose(P, spans, groups, n_spans, c, centre, inv_scale, W, q, x, z, out);
+        if (blend_off) blend_pose(P + blend_off, C, q, out);
+    }
     return 0;
 }
 

@@ -181,7 +181,7 @@ class SinglePosePlan:
     or an ImportError naming the missing build).
     """
 
-    def __init__(self, ms, batch_ma_dst: np.ndarray, kernel: bool | None = None):
+    def __init__(self, ms, batch_ma_dst: np.ndarray, kernel: bool | None = None, blends=None):
         c, m = len(ms.coordinate_names), len(ms.names)
         self.centre = ms.coordinate_centre.copy()
         self.inv_scale = 1.0 / ms.coordinate_scale
@@ -225,6 +225,7 @@ class SinglePosePlan:
         self.n_out = o0
         self.length_pos = length_pos
         self.ma_src = np.array([pair_pos[int(d)] for d in batch_ma_dst], dtype=np.int64)
+        self._pair_pos = pair_pos
         # monomials most-factors-first: the t-th factor multiplies the prefix of monomials with > t factors
         order = sorted(range(len(factors)), key=lambda r: -len(factors[r]))
         where = np.empty(len(factors), dtype=np.int64)
@@ -246,20 +247,23 @@ class SinglePosePlan:
             raise ImportError("SinglePosePlan(kernel=True): the C extension takeoff.model._muscle_kernel is not "
                               "built (reinstall with a C compiler: pip install -e .)")
         self._local = threading.local()
-        self._program, self._constants, self._n_work = self._kernel_arrays(groups, span_degree)
+        self._program, self._constants, self._n_work = self._kernel_arrays(groups, span_degree, blends)
+        # the kernel writes blended muscles (muscle_blend.BlendPlan) into their lower halves' slots itself
+        self.combines_blends = bool(blends) and self._program is not None and _muscle_kernel is not None \
+            and kernel is not False
         self.uses_kernel = bool(_muscle_kernel is not None and kernel is not False and self._program is not None)
         if self.uses_kernel:  # every entry of the program once; each call then checks the tables only
             _muscle_kernel.check(self._program, self._constants, self.centre.copy(), np.empty(self._n_work),
                                  np.empty(self.n_out))
 
-    def _kernel_arrays(self, groups, span_degree) -> tuple[np.ndarray | None, np.ndarray, int]:
+    def _kernel_arrays(self, groups, span_degree, blends=None) -> tuple[np.ndarray | None, np.ndarray, int]:
         """(program int32, constants float64, work size): this plan flattened for ``_muscle_kernel.poses``
         (the layout is documented at the top of _muscle_kernel.c), or (None, ..) where it does not fit the
         kernel's packing (a span of more than 31 coordinates) or there is nothing to evaluate (no muscles)."""
         spans = list(dict.fromkeys(span for span, _ in groups))  # groups of one span are consecutive bands
         if not spans or len(self.centre) == 0:
             return None, np.empty(0), 0
-        head = [len(self.centre), self.n_out, len(spans), len(groups)]
+        head = [len(self.centre), self.n_out, len(spans), len(groups), 0]  # 0: the blend table's offset, below
         span_table, group_table, tail, w_parts = [], [], [], []
         off = len(head) + 6 * len(spans) + 4 * len(groups)
         w0 = g = need_z = 0
@@ -285,8 +289,20 @@ class SinglePosePlan:
             span_table += [len(exps), v, off + len(tail), off + len(tail) + v, g0, g]
             tail += list(span) + rec
             need_z = max(need_z, len(exps) * ((v + 4) // 4 * 4))  # Z rows of 1 + v padded to a multiple of 4
-        program = np.array(head + span_table + group_table + tail, dtype=np.int32)
-        constants = np.concatenate([self.centre, self.inv_scale, *w_parts])
+        blend_table, blend_constants = [], []
+        if blends:
+            c = len(self.centre)
+            k0 = 2 * c + w0
+            head[4] = off + len(tail)
+            blend_table.append(len(blends.below))
+            for b, (i, e, j) in enumerate(zip(blends.below, blends.above, blends.coordinate)):
+                pairs = [(self._pair_pos[i * c + d], self._pair_pos[e * c + d]) for d in range(c)
+                         if i * c + d in self._pair_pos]
+                blend_table += [int(j), k0 + 2 * b, int(self.length_pos[i]), int(self.length_pos[e]),
+                                self._pair_pos[int(i) * c + int(j)], len(pairs)] + [k for p in pairs for k in p]
+                blend_constants += [float(blends.at[b]), float(blends.width[b])]
+        program = np.array(head + span_table + group_table + tail + blend_table, dtype=np.int32)
+        constants = np.concatenate([self.centre, self.inv_scale, *w_parts, np.array(blend_constants, float)])
         program.flags.writeable = constants.flags.writeable = False
         return program, constants, len(self.centre) + need_z
 
@@ -299,6 +315,7 @@ class SinglePosePlan:
         self.__dict__.update(state)
         self._local = threading.local()
         self.uses_kernel = bool(self.uses_kernel and _muscle_kernel is not None)  # where it was unpickled
+        self.combines_blends = bool(self.combines_blends and self.uses_kernel)
 
     def _buffers(self):
         """This thread's work arrays (monomials, Z, outputs, the kernel's work array) and the 2-D matmul operands

@@ -92,6 +92,7 @@ class PolynomialFit:
     moment_arm_weight: float
     n_train: int
     n_test: int
+    blend: tuple[int, float, float] | None = None  # (j, at, width) in x: coefficients = [below (T,), above (T,)]
 
 
 OUTLIER_FLOOR = 3e-3  # m: a pose is an outlier only if it departs from the fit by more than this ...
@@ -144,7 +145,8 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
               valid: np.ndarray | None = None,
               off_branch_weight: float | np.ndarray = OFF_BRANCH_WEIGHT,
               off_branch_moment_arm_weight: float | np.ndarray = 0.0,
-              screened: np.ndarray | None = None) -> list[PolynomialFit]:
+              screened: np.ndarray | None = None, blend_degrees=(),
+              blend_muscles: np.ndarray | None = None) -> list[PolynomialFit]:
     """Fit polynomials for muscles that span the same coordinates (so share one design matrix).
 
     x: (n, v) normalised coordinates; lengths: (n, m) musculotendon lengths (m); moment_arms: (n, m, v) moment
@@ -173,6 +175,10 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     a smooth path turns fastest (the psoas flexion moment arm turning from +50 to -50 mm within 0.3 rad of hip
     flexion), but also failures the walk cannot see (the obliques' coupled lumbar paths): the held-out error
     over every valid pose decides.
+    blend_degrees: degrees at which blended fits are searched after the plain ones (``_search_blends``), for
+    ``blend_muscles`` ((m,) bool; None: all) that still miss the targets: two polynomials joined by a logistic
+    weight across one coordinate (``blended_design``, ``muscle_blend``); one is kept like a degree, where its
+    held-out score beats the best fit so far by more than 3 %.
     """
     x = np.asarray(x, float)
     lengths = np.asarray(lengths, float)
@@ -203,17 +209,83 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
                         -np.inf if sufficient is None else sufficient, valid, off_branch_weight, screened)
         if sufficient is not None and np.all(best_score <= sufficient):
             break  # every muscle settled: higher degrees would not be kept
+    if blend_degrees:
+        _search_blends(x, lengths, moment_arms, scale, train, test, weights, best, best_score, n_rows,
+                       min_rows_per_term, max_terms, inconsistent, sufficient, valid, off_branch_weight, screened,
+                       blend_degrees, np.ones(m, bool) if blend_muscles is None else np.asarray(blend_muscles, bool))
     if any(b is None for b in best):
         raise ValueError(f"too few samples ({n}) to fit even degree {degrees[0]} in {v} coordinates")
     return best  # type: ignore[return-value]
 
 
 GROSS = 0.02  # m: length errors above this are path failures, left out when scoring inconsistent muscles
+BLEND_AT = (-0.6, -0.3, 0.0, 0.3, 0.6)  # x: blend centres of the coarse search (each coordinate, width 0.1) ...
+BLEND_REFINE = ((-0.15, 0.0, 0.15), (0.05, 0.1, 0.2))  # ... then around the best: centre shifts, widths (in x)
+
+
+def _search_blends(x, lengths, moment_arms, scale, train, test, weights, best, best_score, n_rows, min_rows_per_term,
+                   max_terms, inconsistent, sufficient, valid, off_branch_weight, screened, blend_degrees, wanted):
+    """Blended fits for the ``wanted`` muscles that still score over 1 (miss 1 mm / 2 mm held out): at the first
+    blend degree a coarse search (every coordinate, centres ``BLEND_AT``, width 0.1), then around each muscle's
+    best blend (``BLEND_REFINE``, for the muscles holding it); at the further degrees each muscle's best blend.
+    Updates best / best_score."""
+    m, v = lengths.shape[1], x.shape[1]
+    inconsistent = np.zeros(m, bool) if inconsistent is None else np.asarray(inconsistent, bool)
+    sufficient = -np.inf if sufficient is None else sufficient
+    for step, degree in enumerate(blend_degrees):
+        exps = monomial_exponents(v, degree)
+        if 2 * exps.shape[0] * min_rows_per_term > n_rows or 2 * exps.shape[0] > max_terms:
+            break
+        vals, ders = design_matrices(x, exps)
+        tried: set = set()
+
+        def run(candidates, muscles):
+            for blend in candidates:
+                blend = (int(blend[0]), round(float(blend[1]), 6), round(float(blend[2]), 6))
+                only = muscles & (best_score > 1.0)
+                if (blend, tuple(np.flatnonzero(only))) in tried or not only.any():
+                    continue
+                tried.add((blend, tuple(np.flatnonzero(only))))
+                bvals, bders = blended_design(x, vals, ders, blend)
+                for w in weights:
+                    _fit_degree(x, lengths, moment_arms, scale, train, test, exps, bvals, bders, w, best,
+                                best_score, inconsistent, sufficient, valid, off_branch_weight, screened,
+                                blend=blend, only=only)
+
+        def by_best_blend():  # each muscle's best blend so far -> the muscles holding it
+            out: dict = {}
+            for k in np.flatnonzero(wanted):
+                if best[k] is not None and best[k].blend:
+                    out.setdefault(best[k].blend, np.zeros(m, bool))[k] = True
+            return out
+
+        if step == 0:
+            run([(j, at, 0.1) for j in range(v) for at in BLEND_AT], wanted)
+            for (j, at, _), muscles in by_best_blend().items():  # around each muscle's own best
+                run([(j, at + d, w) for d in BLEND_REFINE[0] for w in BLEND_REFINE[1]], muscles)
+        else:
+            for blend, muscles in by_best_blend().items():
+                run([blend], muscles)
+
+
+def blended_design(x: np.ndarray, vals: np.ndarray, ders: np.ndarray, blend) -> tuple[np.ndarray, np.ndarray]:
+    """Design matrices of a blended path: values (n, 2T) = [(1 - s) V, s V] and derivatives (v, n, 2T) with
+    s = (1 + tanh((x_j - at) / width)) / 2, from the plain ones V (n, T), D (v, n, T); blend = (j, at, width)."""
+    j, at, width = int(blend[0]), float(blend[1]), float(blend[2])
+    t = np.tanh((x[:, j] - at) / width)
+    s, ds = 0.5 * (1.0 + t), 0.5 * (1.0 - t * t) / width
+    bvals = np.hstack([(1.0 - s)[:, None] * vals, s[:, None] * vals])
+    bders = np.concatenate([(1.0 - s)[None, :, None] * ders, s[None, :, None] * ders], axis=2)
+    bders[j] += np.hstack([-ds[:, None] * vals, ds[:, None] * vals])
+    return bvals, bders
 
 
 def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, moment_arm_weight, best, best_score,
-                inconsistent, sufficient, valid, off_branch_weight, screened):
-    """Fit one degree and weight for all muscles of a group; keep it per muscle where it scores best."""
+                inconsistent, sufficient, valid, off_branch_weight, screened, blend=None, only=None):
+    """Fit one degree and weight for all muscles of a group; keep it per muscle where it scores best (only:
+    (m,) bool, the muscles it may be kept for; blend: the fit is a blended one, vals / ders its design)."""
+    if only is not None and not np.any(only):
+        return
     v = x.shape[1]
     degree = int(exps.sum(axis=1).max(initial=0))
     # rows: lengths, then per coordinate dl/dx_j weighted by w / scale_j (residuals in metres)
@@ -233,17 +305,20 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
         w[1:] += off[1, :, k]
         return w
 
-    for k in np.flatnonzero(partial):  # muscles fitted on part of the samples only
+    active = np.ones(lengths.shape[1], bool) if only is None else only
+    for k in np.flatnonzero(partial & active):  # muscles fitted on part of the samples only
         coef[:, k] = _solve(a_blocks, [blk[:, k:k + 1] for blk in b_blocks], rows(vt[:, k], k))[:, 0]
     untrimmed = inconsistent | screened  # the fit before trimming is a candidate too, scored on all valid poses
+    if only is not None:
+        untrimmed = untrimmed & only
     if untrimmed.any():
         _keep_best(degree, exps, coef.copy(), vals, ders, lengths, moment_arms, scale, test, None,
                    moment_arm_weight, len(train), best, best_score, inconsistent, sufficient, valid,
-                   only=untrimmed)
+                   only=untrimmed, blend=blend)
     r, _, _ = _pose_residuals(vals[train], ders[:, train], coef, lengths[train], moment_arms[train], scale)
     r = np.where(vt, r, np.nan)  # NaN: never kept, never counted in the threshold
     thr = _threshold(r)
-    for k in np.nonzero(np.any(r > thr, axis=0) | partial)[0]:  # robust refit, muscle by muscle
+    for k in np.nonzero((np.any(r > thr, axis=0) | partial) & active)[0]:  # robust refit, muscle by muscle
         ck = coef[:, k:k + 1]
         for _ in range(5):
             keep = r[:, k] <= thr[k]
@@ -257,11 +332,12 @@ def _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, m
             r[:, k], thr[k] = rk[:, 0], thr_k
         coef[:, k] = ck[:, 0]
     _keep_best(degree, exps, coef, vals, ders, lengths, moment_arms, scale, test, np.where(screened, np.inf, thr),
-               moment_arm_weight, len(train), best, best_score, inconsistent, sufficient, valid)
+               moment_arm_weight, len(train), best, best_score, inconsistent, sufficient, valid, only=only,
+               blend=blend)
 
 
 def _keep_best(degree, exps, coef, vals, ders, lengths, moment_arms, scale, test, thr, moment_arm_weight, n_train,
-               best, best_score, inconsistent, sufficient, valid, only=None):
+               best, best_score, inconsistent, sufficient, valid, only=None, blend=None):
     """Score ``coef`` on the held-out poses; store it for the muscles where it beats their best so far, unless a
     lower degree already scored ``sufficient``."""
     v, m = len(scale), lengths.shape[1]
@@ -294,4 +370,4 @@ def _keep_best(degree, exps, coef, vals, ders, lengths, moment_arms, scale, test
                 length_rms_all=float(np.sqrt(np.mean(len_err[:, k] ** 2))),
                 moment_arm_rms_all=float(np.sqrt(np.mean(ma_err[:, k] ** 2))) if v else 0.0,
                 nonsmooth_fraction=frac, moment_arm_weight=float(moment_arm_weight), n_train=n_train,
-                n_test=len(test))
+                n_test=len(test), blend=blend)

@@ -19,6 +19,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from takeoff.errors import InputError, ModelError
+from takeoff.model.muscle_blend import BlendPlan
 from takeoff.model.muscle_evaluation import BatchPlan, SinglePosePlan
 
 _CHUNK = BatchPlan.max_reuse  # poses per pass in MuscleSet.evaluate (the batch plan reuses its buffers up to it)
@@ -50,11 +51,16 @@ class MusclePolynomial:
     """Length polynomial of one muscle: ``l = sum_k c_k prod_j x_j ** e_kj`` with ``x = (q - centre) / scale``.
 
     spanned: indices into ``MuscleSet.coordinate_names`` (v,); exponents (n_terms, v) int; coefficients (n_terms,) m.
+    blend: optional (coordinate index, at, width) (rad or m): the length is then ``(1 - s) P + s P_above`` with
+    ``s = (1 + tanh((q_j - at) / width)) / 2``, P the polynomial of ``coefficients`` and P_above that of
+    ``coefficients_above`` (n_terms,), on the same exponents (``muscle_blend``: paths that turn fast).
     """
 
     spanned: tuple[int, ...]
     exponents: np.ndarray
     coefficients: np.ndarray
+    blend: tuple[int, float, float] | None = None
+    coefficients_above: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -109,7 +115,16 @@ class MuscleSet:
         object.__setattr__(self, "coordinate_names", tuple(self.coordinate_names))
         object.__setattr__(self, "curve_properties", _curve_properties(self.curve_properties, m))
         object.__setattr__(self, "_index", {n: i for i, n in enumerate(self.names)})
-        object.__setattr__(self, "_plan", BatchPlan(self))
+        for i, p in enumerate(self.polynomials):
+            if p.blend is not None and (p.blend[0] not in p.spanned or not p.blend[2] > 0
+                                        or np.shape(p.coefficients_above) != np.shape(p.coefficients)):
+                raise ModelError(f"MuscleSet: muscle {self.names[i]}: a blend needs a spanned coordinate, a width "
+                                 f"> 0 and coefficients_above like coefficients (found {p.blend}, "
+                                 f"{np.shape(p.coefficients_above)} vs {np.shape(p.coefficients)})")
+        blends = BlendPlan(self, MusclePolynomial)  # blended muscles: two halves for the plans, then combined
+        object.__setattr__(self, "_blends", blends)
+        object.__setattr__(self, "_plan", BatchPlan(blends.view))
+        blends.pair_columns(self._plan.ma_dst, c)  # type: ignore[attr-defined]
         object.__setattr__(self, "_single_plan", None)  # built on the first one-pose call
 
     # ---------------------------------------------------------------- geometry
@@ -139,7 +154,17 @@ class MuscleSet:
         if q2.ndim != 2 or q2.shape[1] != len(self.coordinate_names):
             raise InputError(f"MuscleSet.evaluate: expected q of shape (n, {len(self.coordinate_names)}) "
                              f"({', '.join(self.coordinate_names)}), found {q.shape}")
-        n, m, c = len(q2), len(self.names), len(self.coordinate_names)
+        n, m, c = len(q2), len(self._blends.view.names), len(self.coordinate_names)  # type: ignore[attr-defined]
+        if self._blends and n <= _KERNEL_POSES:  # type: ignore[attr-defined]  # few poses: compact, then scattered
+            lengths, pairs = self.evaluate_compact(q2)
+            arms = np.zeros((n, len(self.names) * c))
+            arms[:, self._blends.base_dst] = pairs  # type: ignore[attr-defined]
+            arms = arms.reshape(n, len(self.names), c)
+            return (lengths[0], arms[0]) if single else (lengths, arms)
+        if self._blends:  # type: ignore[attr-defined]  # both halves of each blended muscle, then combined
+            lengths, arms = self._evaluate_dense(q2, n, m, c)
+            lengths, arms = self._blends.dense(q2, lengths, arms)  # type: ignore[attr-defined]
+            return (lengths[0], arms[0]) if single else (lengths, arms)
         if n == 1:   # one pose: the single-pose plan (compiled kernel, or NumPy where it was not built)
             plan1 = self._single()
             out = plan1.outputs(q2[0])
@@ -147,12 +172,22 @@ class MuscleSet:
             arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
             lengths1, arms1 = out[plan1.length_pos], arms1.reshape(m, c)
             return (lengths1, arms1) if single else (lengths1[None], arms1[None])
+        return self._evaluate_dense(q2, n, m, c)
+
+    def _evaluate_dense(self, q2, n, m, c):
+        """Lengths (n, m) and dense moment arms (n, m, c) of the plans' m muscles at q2 (n, c), fresh arrays."""
         if n <= _KERNEL_POSES and self._single().uses_kernel:  # a few poses: the compiled kernel, pose by pose
             plan1 = self._single()
             out = plan1.outputs_many(q2)
             arms = np.zeros((n, m * c))
             arms[:, self._plan.ma_dst] = out[:, plan1.ma_src]  # type: ignore[attr-defined]
             return out[:, plan1.length_pos], arms.reshape(n, m, c)
+        if n == 1:
+            plan1 = self._single()
+            out = plan1.outputs(q2[0])
+            arms1 = np.zeros(m * c)
+            arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
+            return out[plan1.length_pos][None], arms1.reshape(1, m, c)
         plan = self._plan  # type: ignore[attr-defined]
         lengths_t = np.empty((m, n))  # pose axis last: results are copied as whole rows
         arms_t = np.zeros((m * c, n))
@@ -168,6 +203,8 @@ class MuscleSet:
         """(muscle index, coordinate index) arrays, shape (n_pairs,): the spanned pairs, in the column order of
         ``evaluate_compact``'s moment arms."""
         dst = self._plan.ma_dst  # type: ignore[attr-defined]
+        if self._blends:  # type: ignore[attr-defined]  # not the upper halves' own columns
+            dst = dst[self._blends.base_pairs]  # type: ignore[attr-defined]
         return dst // max(len(self.coordinate_names), 1), dst % max(len(self.coordinate_names), 1)
 
     def evaluate_compact(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -178,17 +215,42 @@ class MuscleSet:
         if q2.ndim != 2 or q2.shape[1] != len(self.coordinate_names):
             raise InputError(f"MuscleSet.evaluate_compact: expected q of shape (n, {len(self.coordinate_names)}), "
                              f"found {q.shape}")
+        if self._blends and len(q2) <= _KERNEL_POSES and self._single().combines_blends:  # type: ignore
+            plan1 = self._single()  # the kernel has blended them: the set's own columns
+            lpos, ppos = self._blend_columns  # type: ignore[attr-defined]
+            if len(q2) == 1:
+                out = plan1.outputs(q2[0])
+                return (out[lpos], out[ppos]) if q.ndim == 1 else (out[lpos][None], out[ppos][None])
+            out = plan1.outputs_many(q2)
+            return out[:, lpos], out[:, ppos]
+        if self._blends and len(q2) == 1:  # type: ignore[attr-defined]  # NumPy: one pose, then blended
+            plan1 = self._single()
+            out = plan1.outputs(q2[0])
+            lengths1, pairs1 = self._blends.one_pose(q2[0], out[plan1.length_pos], out[plan1.ma_src])  # type: ignore
+            return (lengths1, pairs1) if q.ndim == 1 else (lengths1[None], pairs1[None])
+        if self._blends:  # type: ignore[attr-defined]
+            lengths, pairs = self._evaluate_compact(q2)
+            lengths, pairs = self._blends.compact(q2, lengths, pairs)  # type: ignore[attr-defined]
+            return (lengths[0], pairs[0]) if q.ndim == 1 else (lengths, pairs)
         if len(q2) == 1:
             plan1 = self._single()
             out = plan1.outputs(q2[0])
             lengths1, pairs1 = out[plan1.length_pos], out[plan1.ma_src]
             return (lengths1, pairs1) if q.ndim == 1 else (lengths1[None], pairs1[None])
+        return self._evaluate_compact(q2)
+
+    def _evaluate_compact(self, q2):
+        """Lengths (n, m) and spanned-pair moment arms (n, n_pairs) of the plans' muscles at q2, fresh arrays."""
         if len(q2) <= _KERNEL_POSES and self._single().uses_kernel:
             plan1 = self._single()
             out = plan1.outputs_many(q2)
             return out[:, plan1.length_pos], out[:, plan1.ma_src]
+        if len(q2) == 1:
+            plan1 = self._single()
+            out = plan1.outputs(q2[0])
+            return out[plan1.length_pos][None], out[plan1.ma_src][None]
         plan = self._plan  # type: ignore[attr-defined]
-        lengths = np.empty((len(q2), len(self.names)))
+        lengths = np.empty((len(q2), len(plan.length_pos)))
         pairs = np.empty((len(q2), len(plan.ma_src)))
         for a in range(0, len(q2), _CHUNK):
             out = plan.outputs(q2[a:a + _CHUNK])
@@ -199,7 +261,10 @@ class MuscleSet:
     def _single(self) -> SinglePosePlan:
         """The one-pose evaluation plan, built on first use (it costs more to build than the batch plan)."""
         if self._single_plan is None:  # type: ignore[attr-defined]
-            object.__setattr__(self, "_single_plan", SinglePosePlan(self, self._plan.ma_dst))  # type: ignore
+            plan1 = SinglePosePlan(self._blends.view, self._plan.ma_dst, blends=self._blends)  # type: ignore
+            object.__setattr__(self, "_blend_columns", (plan1.length_pos[:len(self.names)],  # the set's own
+                                                        plan1.ma_src[self._blends.base_pairs]))  # type: ignore
+            object.__setattr__(self, "_single_plan", plan1)
         return self._single_plan  # type: ignore[attr-defined]
 
     def lengths_and_rates(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -227,9 +292,7 @@ class MuscleSet:
         idx = [self.index(n) for n in names]
         used = sorted({j for i in idx for j in self.polynomials[i].spanned})
         remap = {old: new for new, old in enumerate(used)}
-        polys = tuple(MusclePolynomial(tuple(remap[j] for j in self.polynomials[i].spanned),
-                                       self.polynomials[i].exponents, self.polynomials[i].coefficients)
-                      for i in idx)
+        polys = tuple(_remapped(self.polynomials[i], remap) for i in idx)
         return MuscleSet(
             names=tuple(self.names[i] for i in idx),
             coordinate_names=tuple(self.coordinate_names[j] for j in used),
@@ -252,7 +315,8 @@ class MuscleSet:
         if np.any(~np.isfinite(f)) or np.any(f <= 0) or not np.isfinite(force_factor) or force_factor <= 0:
             raise InputError(f"MuscleSet.scaled: factors must be finite and > 0, found length "
                              f"{np.min(f) if len(f) else 1.0}..{np.max(f) if len(f) else 1.0}, force {force_factor}")
-        polys = tuple(MusclePolynomial(p.spanned, p.exponents, p.coefficients * f[i])
+        polys = tuple(MusclePolynomial(p.spanned, p.exponents, p.coefficients * f[i], p.blend,
+                                       None if p.blend is None else p.coefficients_above * f[i])
                       for i, p in enumerate(self.polynomials))
         report = {}
         for i, n in enumerate(self.names):
@@ -308,6 +372,10 @@ class MuscleSet:
                 "fit": {k: (float(v) if isinstance(v, (float, np.floating)) else v)
                         for k, v in self.fit_report.get(n, {}).items()},
             }
+            if p.blend is not None:
+                entry["blend"] = {"coordinate": self.coordinate_names[p.blend[0]], "at": float(p.blend[1]),
+                                  "width": float(p.blend[2]),
+                                  "coefficients_above": [float(c) for c in p.coefficients_above]}
             if self.curve_properties:  # left out when unknown, so from_dict tells unknown from "none stored"
                 entry["curves"] = {c: {k: float(v) for k, v in props.items()}
                                    for c, props in self.curve_properties[i].items()}
@@ -334,8 +402,12 @@ class MuscleSet:
             for mu in ms:
                 n_s = len(mu["spanned"])
                 exps = np.array(mu["exponents"], dtype=np.int64).reshape(-1, n_s)
+                b = mu.get("blend")
                 polys.append(MusclePolynomial(tuple(cidx[c] for c in mu["spanned"]), exps,
-                                              np.array(mu["coefficients"], dtype=float)))
+                                              np.array(mu["coefficients"], dtype=float),
+                                              None if b is None else (cidx[b["coordinate"]], float(b["at"]),
+                                                                      float(b["width"])),
+                                              None if b is None else np.array(b["coefficients_above"], float)))
             return cls(
                 names=tuple(mu["name"] for mu in ms), coordinate_names=tuple(coords),
                 **{k: np.array([mu[k] for mu in ms], dtype=float) for k in PARAMETERS},
@@ -354,6 +426,13 @@ class MuscleSet:
 
     def __repr__(self) -> str:
         return f"MuscleSet({len(self.names)} muscles over {len(self.coordinate_names)} coordinates)"
+
+
+def _remapped(p: MusclePolynomial, remap: dict[int, int]) -> MusclePolynomial:
+    """p with its coordinate indices renumbered (``MuscleSet.subset``)."""
+    blend = None if p.blend is None else (remap[p.blend[0]], p.blend[1], p.blend[2])
+    return MusclePolynomial(tuple(remap[j] for j in p.spanned), p.exponents, p.coefficients, blend,
+                            p.coefficients_above)
 
 
 def handsfield_strength_factor(height_m: float, mass_kg: float, reference_height_m: float,

@@ -17,6 +17,9 @@ paths that turn fast but smoothly (psoas at high hip flexion, the left bfsh next
 separate branch (over ``SEPARATE_BRANCH`` of their samples: the gastrocnemii) keep the trimming alone; otherwise a
 higher degree is chosen, which extrapolates the left-out branch wildly (gasmed_r -154 mm at full knee flexion,
 OpenSim +18 mm).
+A muscle over at most ``REFINE_MAX_SPAN`` coordinates whose fit still misses 1 mm / 2 mm held out gets a second
+round (``osim_refine``): ``REFINE_FACTOR`` x n_samples more poses over its own coordinates, walked the same way,
+and a refit with blended fits searched too (two polynomials joined across one coordinate, ``muscle_blend``).
 Locked coordinates (and coordinates not in ``coordinate_names``) stay at their default values.
 
 ``opensim`` is imported inside the functions only (it must never share a process with casadi).
@@ -46,6 +49,9 @@ RAY_DEGREE_BONUS = 4  # higher degrees tried for groups of 3+ coordinates holdin
 OFF_BRANCH_MOMENT_ARM_WEIGHT_1D = 0.003  # over one coordinate the samples beyond a kink lie at a range end: their
 # moment arms enter too, lightly, so the polynomial cannot swing there (lengths alone: 500 mm at knee 2.7 rad)
 _UNBOUNDED = 1000.0
+REFINE_MAX_SPAN = 3  # muscles over at most this many coordinates whose first fit misses 1 mm / 2 mm held out ...
+REFINE_FACTOR = 2  # ... get this many times n_samples more poses over their own coordinates (osim_refine) and ...
+BLEND_DEGREES = (8, 10)  # ... blended fits searched at these degrees (muscle_fit._search_blends)
 
 
 class OsimGeometry:
@@ -342,21 +348,28 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
                      lambda: (_beyond_jumps(geo, idx, check, coords, q, default, progress),))[0]
     for span, members in groups.items():
         sp = list(span)
-        valid = branch[:, members] & ~beyond[:, members]
-        thin = valid.mean(axis=0) < MIN_SHARE  # too few samples reached smoothly: the neighbour test alone
-        valid[:, thin] = branch[:, members][:, thin]
-        top = _max_degree(len(sp), degree) + (RAY_DEGREE_BONUS if len(sp) >= 3 and beyond[:, members].any() else 0)
-        weights = (1.0, 0.3, 0.1) if any(use_solver[a] for a in members) else 1.0
-        fits = fit_group(x[:, sp], lengths[:, members], arms[:, members][:, :, sp], scale[sp],
-                         degrees=tuple(range(2, top + 1)), moment_arm_weight=weights,
-                         seed=seed, inconsistent=np.array([use_solver[a] for a in members]), valid=valid,
-                         off_branch_weight=np.where(beyond[:, members] & branch[:, members], OFF_BRANCH_WEIGHT, 0.0),
-                         off_branch_moment_arm_weight=np.where(beyond[:, members] & branch[:, members] & (len(sp) == 1),
-                                                               OFF_BRANCH_MOMENT_ARM_WEIGHT_1D, 0.0),
-                         screened=check[members] & ~thin
-                         & (1.0 - branch[:, members].mean(axis=0) < SEPARATE_BRANCH))
+        inconsistent = np.array([use_solver[a] for a in members])
+        fits, valid = _fit_span(x[:, sp], lengths[:, members], arms[:, members][:, :, sp], scale[sp], x_default[sp],
+                                branch[:, members], beyond[:, members], check[members], inconsistent, degree, seed)
+        failing = [k for k, f in enumerate(fits) if max(f.length_rms / 1e-3, f.moment_arm_rms / 2e-3) > 1.0]
+        extra = 0
+        off_share, beyond_share = 1.0 - valid.mean(axis=0), beyond[:, members].mean(axis=0)
+        if failing and len(sp) <= REFINE_MAX_SPAN:  # a second round: more poses over their own coordinates
+            from takeoff.model.osim_refine import more_samples
+
+            sub = [members[k] for k in failing]
+            xs, ls, as_, bs, extra = more_samples(
+                geo, [idx[a] for a in sub], [spans[a] for a in sub], [coords[j] for j in sp], ranges[sp],
+                centre[sp], scale[sp], default[sp], (x[:, sp], lengths[:, sub], arms[:, sub][:, :, sp],
+                                                     beyond[:, sub]), check[sub], [use_solver[a] for a in sub],
+                REFINE_FACTOR * n_samples, seed + 1, progress, cache_dir, (key, walk_key))
+            br = default_branch(xs, ls, as_, scale[sp], x_default[sp])
+            refits, revalid = _fit_span(xs, ls, as_, scale[sp], x_default[sp], br, bs, check[sub],
+                                        inconsistent[failing], degree, seed, blend_degrees=BLEND_DEGREES)
+            for k, f, vk, bk in zip(failing, refits, revalid.T, bs.T):
+                fits[k], off_share[k], beyond_share[k] = f, 1.0 - vk.mean(), bk.mean()
         for col_k, (a, f) in enumerate(zip(members, fits)):
-            polys[a] = MusclePolynomial(span, f.exponents, f.coefficients)
+            polys[a] = _polynomial(span, f, centre, scale)
             report[geo.muscle_names[idx[a]]] = {
                 "degree": f.degree, "length_rms": f.length_rms, "length_max": f.length_max,
                 "moment_arm_rms": f.moment_arm_rms, "moment_arm_max": f.moment_arm_max,
@@ -364,8 +377,10 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
                 "nonsmooth_fraction": f.nonsmooth_fraction, "moment_arm_weight": f.moment_arm_weight,
                 "moment_arm_source": "computeMomentArm" if use_solver[a] else "-dl/dq (central differences)",
                 "n_train": f.n_train, "n_test": f.n_test,
-                "off_branch_fraction": float(1.0 - valid[:, col_k].mean()),
-                "beyond_jump_fraction": float(beyond[:, a].mean())}
+                "off_branch_fraction": float(off_share[col_k]), "beyond_jump_fraction": float(beyond_share[col_k]),
+                "extra_samples": extra if col_k in failing else 0,
+                "blend": None if f.blend is None else {"coordinate": coords[span[f.blend[0]]],
+                                                       "at": polys[a].blend[1], "width": polys[a].blend[2]}}
     mus = [geo.muscles[i] for i in idx]
     curve_props = _curve_properties(geo.path)
     return MuscleSet(
@@ -379,6 +394,38 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
         muscle_classes=tuple(m.getConcreteClassName() for m in mus), source=str(geo.path),
         path_bodies=tuple(geo.path_bodies(i) for i in idx),
         curve_properties=tuple(curve_props.get(m.getName(), {}) for m in mus))
+
+
+def _fit_span(x, lengths, arms, scale, x_default, branch, beyond, check, inconsistent, degree, seed,
+              blend_degrees=()):
+    """fit_group for the muscles of one span (samples x (n, v), lengths (n, k), arms (n, k, v), their branch /
+    beyond-jump flags (n, k) and walk flags check (k,)): the import's weighting of the samples. Returns the fits
+    and the (n, k) samples each was fitted on."""
+    v = x.shape[1]
+    valid = branch & ~beyond
+    thin = valid.mean(axis=0) < MIN_SHARE  # too few samples reached smoothly: the neighbour test alone
+    valid[:, thin] = branch[:, thin]
+    top = _max_degree(v, degree) + (RAY_DEGREE_BONUS if v >= 3 and beyond.any() else 0)
+    fits = fit_group(x, lengths, arms, scale, degrees=tuple(range(2, top + 1)),
+                     moment_arm_weight=(1.0, 0.3, 0.1) if inconsistent.any() else 1.0, seed=seed,
+                     inconsistent=inconsistent, valid=valid,
+                     off_branch_weight=np.where(beyond & branch, OFF_BRANCH_WEIGHT, 0.0),
+                     off_branch_moment_arm_weight=np.where(beyond & branch & (v == 1),
+                                                           OFF_BRANCH_MOMENT_ARM_WEIGHT_1D, 0.0),
+                     screened=check & ~thin & (1.0 - branch.mean(axis=0) < SEPARATE_BRANCH),
+                     blend_degrees=blend_degrees)
+    return fits, valid
+
+
+def _polynomial(span: tuple[int, ...], f, centre: np.ndarray, scale: np.ndarray) -> MusclePolynomial:
+    """The MusclePolynomial of a fit over ``span`` (a blended fit's centre and width from x back to q)."""
+    if f.blend is None:
+        return MusclePolynomial(span, f.exponents, f.coefficients)
+    j, at, width = f.blend
+    c = span[j]
+    t = len(f.exponents)
+    return MusclePolynomial(span, f.exponents, f.coefficients[:t],
+                            (c, float(centre[c] + scale[c] * at), float(scale[c] * width)), f.coefficients[t:])
 
 
 def _cached(cache_dir, osim_path: Path, tag: str, key, fields: tuple[str, ...], compute) -> tuple:

@@ -11,7 +11,8 @@ from conftest import requires_opensim
 pytestmark = requires_opensim
 
 N_SAMPLES = 400
-MIN_PASSING = 22  # of the 34 acceptance muscles (24 measured with these 400 samples; 32 with the benchmark's 1500)
+MIN_PASSING = 25  # of the 34 acceptance muscles (27 measured with these 400 samples and their second round of 800;
+# 34 with the benchmark's 1500 + 3000)
 MODEL = "models/Model_Pose2Sim_muscles_flex.osim"
 
 
@@ -47,6 +48,21 @@ def test_lengths_and_moment_arms_match_opensim(checked):
     for side in ("_r", "_l"):  # the hamstrings and the ankle muscles are smooth and fit well on this model too
         for name in ("bflh", "semimem", "semiten", "soleus", "tibant"):
             assert res[name + side]["length_rms"] < 1e-3 and res[name + side]["moment_arm_rms"] < 2e-3
+
+
+def test_fits_that_miss_get_a_second_round_and_the_iliacus_a_blend(checked):
+    """Muscles over at most three coordinates whose first fit misses 1 mm / 2 mm held out are sampled again
+    (2 x n_samples poses over their own coordinates) and refitted with blended fits searched: the iliacus, whose
+    OpenSim flexion moment arm turns from +50 to -55 mm within about 0.3 rad at high hip flexion, ends up as two
+    polynomials joined across hip flexion. With these 400 + 800 samples its moment-arm RMS against OpenSim was
+    2.7 mm on the right (the benchmark's 1500 + 3000: 1.5 mm on both sides; one polynomial on 1500: 3.1 / 4.6)."""
+    ms, res = checked
+    for side in ("_r", "_l"):
+        fit = ms.fit_report["iliacus" + side]
+        assert fit["extra_samples"] == 2 * N_SAMPLES, fit
+        assert fit["blend"] is not None and fit["blend"]["coordinate"] == "hip_flexion" + side, fit
+        assert res["iliacus" + side]["moment_arm_rms"] < 3.5e-3, res["iliacus" + side]
+    assert all(ms.fit_report[n]["extra_samples"] == 0 for n in ("soleus_r", "bflh_l", "tibant_r"))  # fitted well
 
 
 def test_coupled_coordinates_are_folded_in(checked):
