@@ -12,7 +12,8 @@ so l is smooth (C-infinity) and its moment arms stay the analytic ``-dl/dq``:
     -dl/dq_k = (1 - s) r_below,k + s r_above,k - ds/dq_j (P_above - P_below) [k = j]
 
 The evaluation plans see the two halves as two ordinary muscles (the upper halves appended after the set's
-muscles, ``BlendPlan.view``); ``BlendPlan`` combines their outputs. NumPy only.
+muscles, ``BlendPlan.view``); ``BlendPlan.compact`` combines their outputs (the compiled kernel does the same
+itself, ``muscle_evaluation.SinglePosePlan``). NumPy only.
 """
 from __future__ import annotations
 
@@ -53,18 +54,6 @@ class BlendPlan:
         t = np.tanh((q[:, self.coordinate] - self.at) / self.width)
         return 0.5 * (1.0 + t), 0.5 * (1.0 - t * t) / self.width
 
-    def dense(self, q: np.ndarray, lengths: np.ndarray, arms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The set's lengths (n, m) and moment arms (n, m, c) from the halves' (n, m + n_blended) and
-        (n, m + n_blended, c); the arrays given are overwritten."""
-        if not self:
-            return lengths, arms
-        s, ds = self.weights(q)
-        diff = lengths[:, self.above] - lengths[:, self.below]
-        lengths[:, self.below] += s * diff
-        arms[:, self.below] += s[:, :, None] * (arms[:, self.above] - arms[:, self.below])
-        arms[:, self.below, self.coordinate] -= ds * diff
-        return lengths[:, :self.m], arms[:, :self.m]
-
     def pair_columns(self, ma_dst: np.ndarray, c: int) -> None:
         """Index the compact moment-arm columns of the plans (``ma_dst`` = muscle * c + coordinate, over the
         view's muscles): the set's own columns, and per blended pair the columns of both halves."""
@@ -94,15 +83,3 @@ class BlendPlan:
                                                                - pairs[:, self.pairs_below])
         pairs[:, self.pair_of_coordinate] -= ds * diff
         return lengths[:, :self.m], pairs[:, self.base_pairs]
-
-    def one_pose(self, q: np.ndarray, lengths: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``compact`` for one pose q (c,): lengths (m + n_blended,), pairs (n_pairs of the view,) -> (m,),
-        (n_pairs,); fewer NumPy calls (one pose costs calls, not arithmetic)."""
-        t = np.tanh((q[self.coordinate] - self.at) / self.width)
-        s = 0.5 + 0.5 * t
-        diff = lengths[self.above] - lengths[self.below]
-        lengths[self.below] += s * diff
-        pb = pairs[self.pairs_below]
-        pairs[self.pairs_below] = pb + s[self.pair_owner] * (pairs[self.pairs_above] - pb)
-        pairs[self.pair_of_coordinate] -= (0.5 - 0.5 * t * t) / self.width * diff
-        return lengths[:self.m], pairs[self.base_pairs]

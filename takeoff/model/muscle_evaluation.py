@@ -247,11 +247,11 @@ class SinglePosePlan:
             raise ImportError("SinglePosePlan(kernel=True): the C extension takeoff.model._muscle_kernel is not "
                               "built (reinstall with a C compiler: pip install -e .)")
         self._local = threading.local()
-        self._program, self._constants, self._n_work = self._kernel_arrays(groups, span_degree, blends)
+        self._program, self._constants, self._n_work = (None, np.empty(0), 0) \
+            if _muscle_kernel is None or kernel is False else self._kernel_arrays(groups, span_degree, blends)
+        self.uses_kernel = self._program is not None
         # the kernel writes blended muscles (muscle_blend.BlendPlan) into their lower halves' slots itself
-        self.combines_blends = bool(blends) and self._program is not None and _muscle_kernel is not None \
-            and kernel is not False
-        self.uses_kernel = bool(_muscle_kernel is not None and kernel is not False and self._program is not None)
+        self.combines_blends = self.uses_kernel and bool(blends)
         if self.uses_kernel:  # every entry of the program once; each call then checks the tables only
             _muscle_kernel.check(self._program, self._constants, self.centre.copy(), np.empty(self._n_work),
                                  np.empty(self.n_out))

@@ -145,8 +145,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
               valid: np.ndarray | None = None,
               off_branch_weight: float | np.ndarray = OFF_BRANCH_WEIGHT,
               off_branch_moment_arm_weight: float | np.ndarray = 0.0,
-              screened: np.ndarray | None = None, blend_degrees=(),
-              blend_muscles: np.ndarray | None = None) -> list[PolynomialFit]:
+              screened: np.ndarray | None = None, blend_degrees=()) -> list[PolynomialFit]:
     """Fit polynomials for muscles that span the same coordinates (so share one design matrix).
 
     x: (n, v) normalised coordinates; lengths: (n, m) musculotendon lengths (m); moment_arms: (n, m, v) moment
@@ -176,7 +175,7 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     flexion), but also failures the walk cannot see (the obliques' coupled lumbar paths): the held-out error
     over every valid pose decides.
     blend_degrees: degrees at which blended fits are searched after the plain ones (``_search_blends``), for
-    ``blend_muscles`` ((m,) bool; None: all) that still miss the targets: two polynomials joined by a logistic
+    the muscles that still miss the targets: two polynomials joined by a logistic
     weight across one coordinate (``blended_design``, ``muscle_blend``); one is kept like a degree, where its
     held-out score beats the best fit so far by more than 3 %.
     """
@@ -198,6 +197,8 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
     off_branch_weight = np.stack([np.broadcast_to(np.asarray(w, float), (n, m))
                                   for w in (off_branch_weight, off_branch_moment_arm_weight)])  # (2, n, m)
     screened = np.zeros(m, bool) if screened is None else np.asarray(screened, bool)
+    inconsistent = np.zeros(m, bool) if inconsistent is None else np.asarray(inconsistent, bool)
+    sufficient = -np.inf if sufficient is None else sufficient
     for degree in degrees:
         exps = monomial_exponents(v, degree)
         if exps.shape[0] * min_rows_per_term > n_rows or exps.shape[0] > max_terms:
@@ -205,14 +206,13 @@ def fit_group(x: np.ndarray, lengths: np.ndarray, moment_arms: np.ndarray, scale
         vals, ders = design_matrices(x, exps)
         for w in weights:
             _fit_degree(x, lengths, moment_arms, scale, train, test, exps, vals, ders, w, best, best_score,
-                        np.zeros(m, bool) if inconsistent is None else np.asarray(inconsistent, bool),
-                        -np.inf if sufficient is None else sufficient, valid, off_branch_weight, screened)
-        if sufficient is not None and np.all(best_score <= sufficient):
+                        inconsistent, sufficient, valid, off_branch_weight, screened)
+        if np.all(best_score <= sufficient):
             break  # every muscle settled: higher degrees would not be kept
     if blend_degrees:
         _search_blends(x, lengths, moment_arms, scale, train, test, weights, best, best_score, n_rows,
                        min_rows_per_term, max_terms, inconsistent, sufficient, valid, off_branch_weight, screened,
-                       blend_degrees, np.ones(m, bool) if blend_muscles is None else np.asarray(blend_muscles, bool))
+                       blend_degrees)
     if any(b is None for b in best):
         raise ValueError(f"too few samples ({n}) to fit even degree {degrees[0]} in {v} coordinates")
     return best  # type: ignore[return-value]
@@ -224,14 +224,12 @@ BLEND_REFINE = ((-0.15, 0.0, 0.15), (0.05, 0.1, 0.2))  # ... then around the bes
 
 
 def _search_blends(x, lengths, moment_arms, scale, train, test, weights, best, best_score, n_rows, min_rows_per_term,
-                   max_terms, inconsistent, sufficient, valid, off_branch_weight, screened, blend_degrees, wanted):
-    """Blended fits for the ``wanted`` muscles that still score over 1 (miss 1 mm / 2 mm held out): at the first
+                   max_terms, inconsistent, sufficient, valid, off_branch_weight, screened, blend_degrees):
+    """Blended fits for the muscles that still score over 1 (miss 1 mm / 2 mm held out): at the first
     blend degree a coarse search (every coordinate, centres ``BLEND_AT``, width 0.1), then around each muscle's
     best blend (``BLEND_REFINE``, for the muscles holding it); at the further degrees each muscle's best blend.
     Updates best / best_score."""
     m, v = lengths.shape[1], x.shape[1]
-    inconsistent = np.zeros(m, bool) if inconsistent is None else np.asarray(inconsistent, bool)
-    sufficient = -np.inf if sufficient is None else sufficient
     for step, degree in enumerate(blend_degrees):
         exps = monomial_exponents(v, degree)
         if 2 * exps.shape[0] * min_rows_per_term > n_rows or 2 * exps.shape[0] > max_terms:
@@ -254,13 +252,13 @@ def _search_blends(x, lengths, moment_arms, scale, train, test, weights, best, b
 
         def by_best_blend():  # each muscle's best blend so far -> the muscles holding it
             out: dict = {}
-            for k in np.flatnonzero(wanted):
+            for k in range(m):
                 if best[k] is not None and best[k].blend:
                     out.setdefault(best[k].blend, np.zeros(m, bool))[k] = True
             return out
 
         if step == 0:
-            run([(j, at, 0.1) for j in range(v) for at in BLEND_AT], wanted)
+            run([(j, at, 0.1) for j in range(v) for at in BLEND_AT], np.ones(m, bool))
             for (j, at, _), muscles in by_best_blend().items():  # around each muscle's own best
                 run([(j, at + d, w) for d in BLEND_REFINE[0] for w in BLEND_REFINE[1]], muscles)
         else:

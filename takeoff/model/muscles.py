@@ -154,40 +154,30 @@ class MuscleSet:
         if q2.ndim != 2 or q2.shape[1] != len(self.coordinate_names):
             raise InputError(f"MuscleSet.evaluate: expected q of shape (n, {len(self.coordinate_names)}) "
                              f"({', '.join(self.coordinate_names)}), found {q.shape}")
-        n, m, c = len(q2), len(self._blends.view.names), len(self.coordinate_names)  # type: ignore[attr-defined]
-        if self._blends and n <= _KERNEL_POSES:  # type: ignore[attr-defined]  # few poses: compact, then scattered
+        n, c = len(q2), len(self.coordinate_names)
+        if self._blends:  # type: ignore[attr-defined]  # blended on the compact pairs, then scattered
             lengths, pairs = self.evaluate_compact(q2)
             arms = np.zeros((n, len(self.names) * c))
             arms[:, self._blends.base_dst] = pairs  # type: ignore[attr-defined]
             arms = arms.reshape(n, len(self.names), c)
-            return (lengths[0], arms[0]) if single else (lengths, arms)
-        if self._blends:  # type: ignore[attr-defined]  # both halves of each blended muscle, then combined
-            lengths, arms = self._evaluate_dense(q2, n, m, c)
-            lengths, arms = self._blends.dense(q2, lengths, arms)  # type: ignore[attr-defined]
-            return (lengths[0], arms[0]) if single else (lengths, arms)
-        if n == 1:   # one pose: the single-pose plan (compiled kernel, or NumPy where it was not built)
+        else:
+            lengths, arms = self._evaluate_dense(q2, n, len(self.names), c)
+        return (lengths[0], arms[0]) if single else (lengths, arms)
+
+    def _evaluate_dense(self, q2, n, m, c):
+        """Lengths (n, m) and dense moment arms (n, m, c) at q2 (n, c) of a set without blends, fresh arrays."""
+        if n == 1:  # one pose: the single-pose plan (compiled kernel, or NumPy where it was not built)
             plan1 = self._single()
             out = plan1.outputs(q2[0])
             arms1 = np.zeros(m * c)
             arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
-            lengths1, arms1 = out[plan1.length_pos], arms1.reshape(m, c)
-            return (lengths1, arms1) if single else (lengths1[None], arms1[None])
-        return self._evaluate_dense(q2, n, m, c)
-
-    def _evaluate_dense(self, q2, n, m, c):
-        """Lengths (n, m) and dense moment arms (n, m, c) of the plans' m muscles at q2 (n, c), fresh arrays."""
+            return out[plan1.length_pos][None], arms1.reshape(1, m, c)
         if n <= _KERNEL_POSES and self._single().uses_kernel:  # a few poses: the compiled kernel, pose by pose
             plan1 = self._single()
             out = plan1.outputs_many(q2)
             arms = np.zeros((n, m * c))
             arms[:, self._plan.ma_dst] = out[:, plan1.ma_src]  # type: ignore[attr-defined]
             return out[:, plan1.length_pos], arms.reshape(n, m, c)
-        if n == 1:
-            plan1 = self._single()
-            out = plan1.outputs(q2[0])
-            arms1 = np.zeros(m * c)
-            arms1[self._plan.ma_dst] = out[plan1.ma_src]  # type: ignore[attr-defined]
-            return out[plan1.length_pos][None], arms1.reshape(1, m, c)
         plan = self._plan  # type: ignore[attr-defined]
         lengths_t = np.empty((m, n))  # pose axis last: results are copied as whole rows
         arms_t = np.zeros((m * c, n))
@@ -223,32 +213,21 @@ class MuscleSet:
                 return (out[lpos], out[ppos]) if q.ndim == 1 else (out[lpos][None], out[ppos][None])
             out = plan1.outputs_many(q2)
             return out[:, lpos], out[:, ppos]
-        if self._blends and len(q2) == 1:  # type: ignore[attr-defined]  # NumPy: one pose, then blended
-            plan1 = self._single()
-            out = plan1.outputs(q2[0])
-            lengths1, pairs1 = self._blends.one_pose(q2[0], out[plan1.length_pos], out[plan1.ma_src])  # type: ignore
-            return (lengths1, pairs1) if q.ndim == 1 else (lengths1[None], pairs1[None])
-        if self._blends:  # type: ignore[attr-defined]
-            lengths, pairs = self._evaluate_compact(q2)
+        lengths, pairs = self._evaluate_compact(q2)
+        if self._blends:  # type: ignore[attr-defined]  # both halves of each blended muscle, then combined
             lengths, pairs = self._blends.compact(q2, lengths, pairs)  # type: ignore[attr-defined]
-            return (lengths[0], pairs[0]) if q.ndim == 1 else (lengths, pairs)
-        if len(q2) == 1:
-            plan1 = self._single()
-            out = plan1.outputs(q2[0])
-            lengths1, pairs1 = out[plan1.length_pos], out[plan1.ma_src]
-            return (lengths1, pairs1) if q.ndim == 1 else (lengths1[None], pairs1[None])
-        return self._evaluate_compact(q2)
+        return (lengths[0], pairs[0]) if q.ndim == 1 else (lengths, pairs)
 
     def _evaluate_compact(self, q2):
         """Lengths (n, m) and spanned-pair moment arms (n, n_pairs) of the plans' muscles at q2, fresh arrays."""
-        if len(q2) <= _KERNEL_POSES and self._single().uses_kernel:
-            plan1 = self._single()
-            out = plan1.outputs_many(q2)
-            return out[:, plan1.length_pos], out[:, plan1.ma_src]
         if len(q2) == 1:
             plan1 = self._single()
             out = plan1.outputs(q2[0])
             return out[plan1.length_pos][None], out[plan1.ma_src][None]
+        if len(q2) <= _KERNEL_POSES and self._single().uses_kernel:
+            plan1 = self._single()
+            out = plan1.outputs_many(q2)
+            return out[:, plan1.length_pos], out[:, plan1.ma_src]
         plan = self._plan  # type: ignore[attr-defined]
         lengths = np.empty((len(q2), len(plan.length_pos)))
         pairs = np.empty((len(q2), len(plan.ma_src)))

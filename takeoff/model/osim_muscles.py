@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from takeoff.errors import InputError, ModelError
-from takeoff.model.muscle_fit import OFF_BRANCH_WEIGHT, fit_group
+from takeoff.model.muscle_fit import LENGTH_TARGET, MOMENT_ARM_TARGET, OFF_BRANCH_WEIGHT, fit_group
 from takeoff.model.path_branches import MIN_SHARE, default_branch
 from takeoff.model.muscles import MuscleSet, MusclePolynomial
 
@@ -351,7 +351,8 @@ def import_muscles(osim_path: str | Path, coordinate_names: list[str] | None = N
         inconsistent = np.array([use_solver[a] for a in members])
         fits, valid = _fit_span(x[:, sp], lengths[:, members], arms[:, members][:, :, sp], scale[sp], x_default[sp],
                                 branch[:, members], beyond[:, members], check[members], inconsistent, degree, seed)
-        failing = [k for k, f in enumerate(fits) if max(f.length_rms / 1e-3, f.moment_arm_rms / 2e-3) > 1.0]
+        failing = [k for k, f in enumerate(fits)
+                   if max(f.length_rms / LENGTH_TARGET, f.moment_arm_rms / MOMENT_ARM_TARGET) > 1.0]
         extra = 0
         off_share, beyond_share = 1.0 - valid.mean(axis=0), beyond[:, members].mean(axis=0)
         if failing and len(sp) <= REFINE_MAX_SPAN:  # a second round: more poses over their own coordinates
