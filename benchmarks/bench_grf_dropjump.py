@@ -22,6 +22,17 @@ and two oracle floors (fitted to the measured force, so not methods): the best z
 kinematic CoM acceleration, and the best linear filter allowed a time shift; then the timing sensitivity: the
 default estimate against the plates read a few milliseconds earlier or later.
 
+Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cutoff auto`` on DJ1.trc (markers
+low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
+same rows, the same timing sensitivity and a per-window breakdown (landing impact 1.45-1.54 s, push, release).
+
+Last, two diagnostics of how much of the landing impact the kinematics hold (measured, not bounds):
+- the unfiltered kinematics: m (a_CoM + g) from the central second difference of the CoM of OpenSim's IK and of
+  takeoff's IK of the raw markers (``--cutoff none``), frame by frame, against the plates over the landing impact
+  (1.45-1.54 s);
+- the bandwidth an estimate needs: the plates' own force low-passed (4th-order zero-lag Butterworth) at
+  8 / 10 / 12 / 15 Hz against the plates, over the whole contact.
+
 Second trial (``--static``): static1 (quiet standing on both plates), takeoff's own IK of static1.trc, then the
 takeoff default; its vertical error is the model's mass vs the plates' weight.
 """
@@ -162,11 +173,109 @@ def main(argv=None) -> int:
     print("timing sensitivity, default vertical % BW with the plates read tau later: "
           + ", ".join(f"{1000 * t:+.0f} ms {v:.1f}" for t, v in sens.items())
           + " (consistent with soft tissue lagging the skeleton at impact, which a rigid-body model leaves out)")
+    figs["own_chain"] = own_chain(model, masks, meas_total, bw, t_grf, time)
     if args.static:
         figs["static1"] = static_trial(model)
     if args.json:
         Path(args.json).write_text(json.dumps(figs, indent=2, default=float))
     return 0
+
+
+IMPACT = (1.45, 1.54)
+PUSH = (1.55, 2.04)
+RELEASE = (2.05, 2.14)
+
+
+def _takeoff_ik(model, trc: Path, cutoff: str):
+    """takeoff ik of ``trc`` (CLI, markers low-passed at ``cutoff``) -> (time, q)."""
+    import tempfile
+
+    from cli import main as takeoff_main
+    from takeoff.kinematics.motion import read_motion
+    from takeoff.model import save_model
+
+    with tempfile.TemporaryDirectory() as tmp:
+        mj = save_model(model, Path(tmp) / "m.json")
+        ik = Path(tmp) / f"{trc.stem}_ik.mot"
+        takeoff_main(["ik", "--model", str(mj), "--markers", str(trc), "--out", str(ik), "--cutoff", cutoff,
+                      "--quiet"])
+        return read_motion(ik, model)
+
+
+def own_chain(model, masks, meas_total, bw, t_grf, time_ref) -> dict:
+    """takeoff ik --cutoff auto of DJ1.trc, then the default estimate (and the CoM cutoff rows), the timing
+    sensitivity, a breakdown by phase, and the two impact diagnostics (see the module docstring)."""
+    from takeoff.dynamics import estimate_grf, read_grf_mot
+    from takeoff.dynamics.com_filter import com_consistent_kinematics, com_trajectory
+    from takeoff.dynamics.filtering import opensim_coordinate_filter
+    from takeoff.dynamics.grf_files import resample_loads
+    from takeoff.kinematics.motion import read_motion
+    from scipy.signal import butter, filtfilt
+
+    time, q = _takeoff_ik(model, DATA / "DJ1.trc", "auto")
+    if time.shape != time_ref.shape or not np.allclose(time, time_ref):
+        raise SystemExit("takeoff ik of DJ1.trc gave other frames than DJ1_ik.mot")
+    out: dict = {"rows": {}}
+    q_f, qd, qdd = opensim_coordinate_filter(q, time, 12.0)
+    print("\ntakeoff's own chain: takeoff ik --cutoff auto of DJ1.trc, then the estimate (windows as above)")
+
+    def rmse_row(label, F):
+        r = {w: (100 * _rmse(F, meas_total, m) / bw).tolist() for w, m in masks.items()}
+        out["rows"][label] = r
+        print(f"{label:22s} {'':20s}  |" + " ".join(f"{v:5.1f}" for v in r["whole"]) + "  |"
+              + " ".join(f"{v:5.1f}" for v in r["after_impact"]))
+        return r
+
+    q2, qd2, qdd2, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto")
+    de = estimate_grf(model, q2, qd2, qdd2, time)
+    rmse_row("takeoff ik + default", de.total_force())
+    out["default_com_cutoff_hz"] = info.cutoff_hz
+    for fc in (6.0, 8.0, 10.0):
+        q3, qd3, qdd3, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=fc)
+        rmse_row(f"  CoM cutoff {fc:.0f} Hz", estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact).total_force())
+    phases = {}
+    for name, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE)):
+        m = (time >= a - 1e-9) & (time <= b + 1e-9)
+        e = de.total_force()[m, 1] - meas_total[m, 1]
+        phases[name] = {"rmse_bw_pct": float(100 * np.sqrt(np.mean(e ** 2)) / bw),
+                        "share_of_squared_error": float(np.sum(e ** 2))}
+    tot = sum(p["share_of_squared_error"] for p in phases.values())
+    for p in phases.values():
+        p["share_of_squared_error"] /= tot
+    out["default_by_phase"] = phases
+    print("  default, vertical by phase: " + ", ".join(
+        f"{n} {a:.2f}-{b:.2f} s {phases[n]['rmse_bw_pct']:.1f} % BW ({100 * phases[n]['share_of_squared_error']:.0f} % "
+        f"of the squared error)" for n, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))))
+    sens = {}
+    for tau in (-0.006, -0.003, 0.003, 0.006, 0.010):
+        shifted = resample_loads(t_grf, read_grf_mot(DATA / "DJ1_grf.mot", "1:calcn_r,2:calcn_l")[1], time + tau)
+        y = shifted["calcn_r"].force[:, 1] + shifted["calcn_l"].force[:, 1]
+        sens[tau] = float(100 * _rmse(de.total_force()[:, 1], y, masks["whole"]) / bw)
+    out["default_vertical_bw_pct_plates_read_later_s"] = sens
+    print("  timing sensitivity, default vertical % BW with the plates read tau later: "
+          + ", ".join(f"{1000 * t:+.0f} ms {v:.1f}" for t, v in sens.items()))
+    # how much of the impact the kinematics hold
+    imp = (time >= IMPACT[0] - 1e-9) & (time <= IMPACT[1] + 1e-9)
+    raw = {}
+    for label, qq in (("OpenSim IK (DJ1_ik.mot)", read_motion(DATA / "DJ1_ik.mot", model)[1]),
+                      ("takeoff ik --cutoff none", _takeoff_ik(model, DATA / "DJ1.trc", "none")[1])):
+        c, _, _ = com_trajectory(model, qq)
+        a = np.full(len(time), np.nan)
+        a[1:-1] = (c[2:, 1] - 2 * c[1:-1, 1] + c[:-2, 1]) / np.diff(time).mean() ** 2
+        F = model.mass * (a - np.asarray(model.gravity)[1])
+        raw[label] = float(100 * np.sqrt(np.mean((F[imp] - meas_total[imp, 1]) ** 2)) / bw)
+    out["unfiltered_kinematics_impact_bw_pct"] = raw
+    print("unfiltered kinematics (raw CoM, central 2nd difference) vs the plates over the landing impact "
+          f"{IMPACT[0]:.2f}-{IMPACT[1]:.2f} s: " + "; ".join(f"{k} {v:.1f} % BW" for k, v in raw.items()))
+    lp = {}
+    for fc in (8.0, 10.0, 12.0, 15.0):
+        b, a = butter(4, fc / (0.5 / float(np.diff(time).mean())), "low")
+        f = filtfilt(b, a, meas_total[:, 1])
+        lp[fc] = float(100 * _rmse(f, meas_total[:, 1], masks["whole"]) / bw)
+    out["plates_low_passed_whole_bw_pct"] = lp
+    print("the plates' own vertical force low-passed vs the plates, whole contact: "
+          + ", ".join(f"{k:.0f} Hz {v:.1f} % BW" for k, v in lp.items()))
+    return out
 
 
 def static_trial(model) -> dict:

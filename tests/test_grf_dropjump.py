@@ -1,8 +1,10 @@
 """GRF from kinematics alone on the real drop jump (../shared DJ1) vs the measured force plates.
 
-Figures (printed by benchmarks/bench_grf_dropjump.py): the takeoff default gives 17.1 % BW vertical RMSE over
-the whole contact (target 10 % NOT reached: the best zero-phase linear filter of this kinematics, fitted to the
-plates, still gives 13.6 %); the asserted bounds guard those figures against regressions.
+Figures (printed by benchmarks/bench_grf_dropjump.py): on OpenSim's IK (DJ1_ik.mot) the takeoff default gives
+17.1 % BW vertical RMSE over the whole contact (the best zero-phase linear filter of this kinematics, fitted to the
+plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik --cutoff auto`` of DJ1.trc, then
+the default estimate) gives 13.5 % (7.8 % after the landing impact). Target 10 % NOT reached. The asserted
+bounds guard those figures against regressions.
 """
 from __future__ import annotations
 
@@ -89,3 +91,28 @@ def test_lstsq_equals_iteration_on_real_data_and_table_variant(dj):
     np.testing.assert_allclose(F[:, 1], it.total_force()[:, 1], atol=1e-6)   # same normal balance
     assert np.all(np.abs(F[:, 0]) <= 0.018 * np.abs(F[:, 1]) + 1e-9) and np.all(F[:, 2] == 0)
     assert tb.residual_rms["Fy"] < 1e-3 and tb.residual_rms["Fx"] > 10.0     # the along residual is reported
+
+
+@requires_opensim
+def test_own_chain_from_markers_vs_plates(dj, dropjump, tmp_path):
+    """takeoff ik --cutoff auto of the markers, then the default estimate: what a user of the CLI gets."""
+    from cli import main as takeoff_main
+    from takeoff.dynamics import estimate_grf
+    from takeoff.dynamics.com_filter import com_consistent_kinematics
+    from takeoff.dynamics.filtering import opensim_coordinate_filter
+    from takeoff.kinematics.motion import read_motion
+    from takeoff.model import save_model
+
+    model, time_ref, _, _, _, _, meas = dj
+    mj = save_model(model, tmp_path / "m.json")
+    ik = tmp_path / "DJ1_ik.mot"
+    assert takeoff_main(["ik", "--model", str(mj), "--markers", str(dropjump / "DJ1.trc"), "--out", str(ik),
+                         "--cutoff", "auto", "--quiet"]) == 0
+    time, q = read_motion(ik, model)
+    np.testing.assert_allclose(time, time_ref)
+    q_f, qd, qdd = opensim_coordinate_filter(q, time, 12.0)
+    q2, qd2, qdd2, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto")
+    est = estimate_grf(model, q2, qd2, qdd2, time)
+    x, y, z = _total_rmse_bw(est, meas, time, model)
+    print(f"own chain: RMSE % BW x {x:.1f} y {y:.1f} z {z:.1f}")
+    assert y < 14.5 and x < 11.5 and z < 7.5
