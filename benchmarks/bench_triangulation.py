@@ -1,10 +1,13 @@
 """Triangulation of the real Pose2Sim demo (4 Qualisys-calibrated cameras, BlazePose-33, 100 frames), ours vs Pose2Sim.
 
 Prints: points x frames triangulated, our mean/median reprojection error after camera exclusion and the time to
-triangulate the whole clip (best of 5, excluding file reading); then Pose2Sim 0.10.49's figure on the same input
-from a faithful re-implementation below; then a table of variants with the reprojection error AND 3D-plausibility
-figures (segment-length spread over frames, segment-length outliers, frame-to-frame acceleration), because on
-this data the reprojection error falls whenever fewer or worse views are used.
+triangulate the whole clip (best of 5, excluding file reading); then the same after ``--refine-orientations``
+(each camera turned about its centre to fit the keypoints, ``calibration.refine``): over the whole clip, and held
+out (4 blocks of 25 frames, each triangulated with the cameras refined on the other 75), with the time the
+refinement takes; then Pose2Sim 0.10.49's figure on the same input from a faithful re-implementation below; then a
+table of variants with the reprojection error AND 3D-plausibility figures (segment-length spread over frames: SD
+and median absolute deviation, segment-length outliers, frame-to-frame acceleration), because on this data the
+reprojection error falls whenever fewer or worse views are used.
 
 How Pose2Sim gets its 9.4 px ("Mean reprojection error for all points on frames 0 to 100 is 9.4 px") here:
 - personAssociation (single person) runs first. BlazePose has no 'Neck' (the configured tracked keypoint), so it
@@ -40,7 +43,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from calibration import load_cameras, triangulate  # noqa: E402
+from calibration import load_cameras, refine_orientations, triangulate  # noqa: E402
 from takeoff.keypoints import BLAZEPOSE, load_keypoints  # noqa: E402
 
 # Keypoints of Pose2Sim's BLAZEPOSE skeleton tree, in its order (mediapipe indices)
@@ -204,16 +207,19 @@ def pose2sim_original(src: Path, cams, kp, names, data: Path):
 
 # --- 3D plausibility ------------------------------------------------------------------------------------------------
 def plausibility(points: np.ndarray) -> dict[str, float]:
-    """points (F, 33, 3) m. Segment-length spread over frames (mean SD over 14 segments, mm), segment lengths
-    more than 30 % off that segment's median (count), median and mean |x[t+1] - 2x[t] + x[t-1]| (mm/frame^2)."""
-    sd, outliers = [], 0
+    """points (F, 33, 3) m. Segment-length spread over frames (mean over 14 segments of the SD and of the median
+    absolute deviation, mm), segment lengths more than 30 % off that segment's median (count), median and mean
+    |x[t+1] - 2x[t] + x[t-1]| (mm/frame^2)."""
+    sd, mad, outliers = [], [], 0
     for a, b in SEGMENTS:
         L = np.linalg.norm(points[:, BLAZEPOSE.index(a)] - points[:, BLAZEPOSE.index(b)], axis=-1)
         L = L[np.isfinite(L)]
         sd.append(L.std())
+        mad.append(np.median(np.abs(L - np.median(L))))
         outliers += int((np.abs(L - np.median(L)) > 0.3 * np.median(L)).sum())
     acc = np.linalg.norm(points[2:] - 2 * points[1:-1] + points[:-2], axis=-1)
-    return {"segment_sd_mm": 1000 * float(np.mean(sd)), "segment_outliers": outliers,
+    return {"segment_sd_mm": 1000 * float(np.mean(sd)), "segment_mad_mm": 1000 * float(np.mean(mad)),
+            "segment_outliers": outliers,
             "accel_median_mm": 1000 * float(np.nanmedian(acc)), "accel_mean_mm": 1000 * float(np.nanmean(acc))}
 
 
@@ -223,7 +229,23 @@ def _row(label, err33, err25, points, views, seconds=None):
     t = f"{seconds:6.3f}" if seconds is not None else "     -"
     n = int(np.isfinite(err25).sum())
     print(f"  {label:44s} {e33} {pose2sim_figure(err25):6.2f} {n:5d} {views:5.2f} {q['segment_sd_mm']:7.1f} "
-          f"{q['segment_outliers']:5d} {q['accel_median_mm']:5.1f} {q['accel_mean_mm']:6.1f} {t}")
+          f"{q['segment_mad_mm']:6.1f} {q['segment_outliers']:5d} {q['accel_median_mm']:5.1f} "
+          f"{q['accel_mean_mm']:6.1f} {t}")
+
+
+def held_out_reconstruction(kp, cams, folds: int = 4):
+    """Each of ``folds`` blocks of frames triangulated with the cameras refined on the other blocks; the blocks
+    put back together: points (F, 33, 3), reprojection error (F, 33), views used (F, 33, C)."""
+    from calibration.refine import _frames
+
+    n = kp[next(iter(kp))].n_frames
+    parts = []
+    for test in np.array_split(np.arange(n), folds):
+        train = np.setdiff1d(np.arange(n), test)
+        c = refine_orientations(_frames(kp, train), cams, min_confidence=0.3, max_reprojection_px=15.0).cameras
+        parts.append(triangulate(_frames(kp, test), c, min_confidence=0.3, max_reprojection_px=15.0))
+    return (np.concatenate([p.points for p in parts]), np.concatenate([p.reprojection_error for p in parts]),
+            np.concatenate([p.cameras_used for p in parts]))
 
 
 def main() -> int:
@@ -255,6 +277,22 @@ def main() -> int:
     print(f"triangulation time, whole clip: {min(times):.3f} s (best of 5; median {np.median(times):.3f} s)")
     print(f"cameras excluded: {s['camera_excluded_count']}")
 
+    t = time.perf_counter()
+    ref = refine_orientations(kp, cams, folds=4, min_confidence=0.3, max_reprojection_px=15.0)
+    t_ref = time.perf_counter() - t
+    r_ref = triangulate(kp, ref.cameras, min_confidence=0.3, max_reprojection_px=15.0)
+    held = ref.held_out
+    print("with --refine-orientations (cameras turned by "
+          + ", ".join(f"{n} {d:.2f}" for n, d in ref.rotation_change_deg.items()) + " deg, "
+          f"{ref.rounds} rounds, {t_ref:.1f} s with the held-out check): mean reprojection error after camera "
+          f"exclusion {r_ref.summary['mean_reprojection_error_px']:.2f} px on 33 points (median "
+          f"{r_ref.summary['median_reprojection_error_px']:.2f} px, mean cameras used "
+          f"{r_ref.summary['mean_cameras_used']:.2f}); held out (4 blocks, each triangulated with the cameras "
+          f"refined on the other 75 frames) {held['error_before_px']:.2f} -> {held['error_after_px']:.2f} px, "
+          f"views {held['views_before']:.2f} -> {held['views_after']:.2f}; per block "
+          + ", ".join(f"{f['error_before_px']:.2f} -> {f['error_after_px']:.2f}" for f in held["per_fold"]))
+    held_points, held_err, held_used = held_out_reconstruction(kp, cams)
+
     p2s = {a: pose2sim_run(cams, kp, names, association=a) for a in (True, False)}
     for a, (X, e, used, keep) in p2s.items():
         step = "personAssociation + triangulation" if a else "triangulation step alone"
@@ -271,10 +309,11 @@ def main() -> int:
               f"same views emptied {np.array_equal(keep, keep_ref)}")
 
     print("\nvariants (error: mean over our 33 points | Pose2Sim's figure on its 25; n = points of the 25 kept;"
-          " views = mean views used; 3D plausibility: segment-length SD over frames (mean of 14, mm), segment"
-          " lengths > 30 % off their median, |acceleration| median / mean mm/frame^2; seconds)")
-    print(f"  {'':44s} {'err33':>6s} {'P2S25':>6s} {'n':>5s} {'views':>5s} {'segSD':>7s} {'>30%':>5s} "
-          f"{'acc50':>5s} {'accMean':>6s} {'s':>6s}")
+          " views = mean views used; 3D plausibility: segment-length SD and median absolute deviation over frames"
+          " (mean of 14, mm), segment lengths > 30 % off their median, |acceleration| median / mean mm/frame^2;"
+          " seconds)")
+    print(f"  {'':44s} {'err33':>6s} {'P2S25':>6s} {'n':>5s} {'views':>5s} {'segSD':>7s} {'segMAD':>6s} "
+          f"{'>30%':>5s} {'acc50':>5s} {'accMean':>6s} {'s':>6s}")
     keep = p2s[True][3]
     kp_assoc = {}
     for i, n in enumerate(names):
@@ -299,6 +338,10 @@ def main() -> int:
         dt = time.perf_counter() - t
         views = rv.cameras_used.sum(-1)[np.isfinite(rv.reprojection_error)].mean()
         _row(label, rv.reprojection_error, rv.reprojection_error[:, ids], rv.points, views, dt)
+    _row("refined orientations (whole clip)", r_ref.reprojection_error, r_ref.reprojection_error[:, ids],
+         r_ref.points, r_ref.cameras_used.sum(-1)[np.isfinite(r_ref.reprojection_error)].mean())
+    _row("refined orientations, held out (4 blocks)", held_err, held_err[:, ids], held_points,
+         held_used.sum(-1)[np.isfinite(held_err)].mean())
     for a, (X, e, used, _) in p2s.items():
         full = np.full((X.shape[0], 33, 3), np.nan)
         full[:, ids] = X

@@ -4,6 +4,7 @@
 - ``load_cameras`` / ``save_cameras_toml``: Qualisys ``.qca.txt`` and Pose2Sim/Anipose TOML in; TOML out.
 - ``calibrate_dlt`` / ``calibrate_cameras``: DLT-11 or DLT + lens distortion from a calibration object.
 - ``triangulate``: confidence-weighted triangulation with camera exclusion -> ``TriangulationResult``.
+- ``refine_orientations``: each camera turned about its centre to fit the keypoints, with a held-out check.
 - ``synthetic_camera``: a camera placed by centre and look-at point (for simulations and tests).
 """
 from __future__ import annotations
@@ -15,6 +16,7 @@ from calibration.dlt import (CalibrationReport, calibrate_cameras, calibrate_dlt
                              leave_one_out_3d)
 from calibration.io_qualisys import read_qca
 from calibration.io_toml import cameras_to_toml, read_toml, save_cameras_toml
+from calibration.refine import OrientationRefinement, refine_orientations
 from calibration.triangulation import TriangulationResult, triangulate
 
 
@@ -33,7 +35,7 @@ def load_cameras(path: str | Path) -> dict[str, Camera]:
     raise InputError("unknown calibration format; expected .toml (Pose2Sim/Anipose) or .qca.txt (Qualisys)", path)
 
 
-__all__ = ["Camera", "CalibrationReport", "TriangulationResult", "ZUP_TO_YUP", "calibrate_cameras",
+__all__ = ["Camera", "CalibrationReport", "OrientationRefinement", "TriangulationResult", "ZUP_TO_YUP", "calibrate_cameras",
            "calibrate_dlt", "cameras_to_toml", "decompose_projection", "dlt11", "leave_one_out_3d",
-           "load_cameras", "look_at_rotation", "read_qca", "read_toml", "save_cameras_toml", "synthetic_camera",
+           "load_cameras", "look_at_rotation", "read_qca", "read_toml", "refine_orientations", "save_cameras_toml", "synthetic_camera",
            "transform_world", "triangulate"]

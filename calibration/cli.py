@@ -49,6 +49,15 @@ def register(subparsers) -> None:
     t.add_argument("--up", choices=["auto", "y", "z"], default="auto",
                    help="vertical axis of the calibration's world frame; 'z' is turned into the Y-up frame of "
                         "OpenSim/takeoff (x,y,z -> y,z,x as Pose2Sim). auto: z for .qca.txt, y otherwise")
+    t.add_argument("--refine-orientations", action="store_true",
+                   help="first turn each camera about its centre to fit the keypoints (a calibration a few tenths "
+                        "of a degree off; calibration.refine), checked on held-out blocks of the clip and kept "
+                        "only where their error falls")
+    t.add_argument("--refine-folds", type=int, default=4,
+                   help="with --refine-orientations: blocks of the clip for that check (default 4; 0 = no check, "
+                        "always keep)")
+    t.add_argument("--refined-cameras", type=Path,
+                   help="with --refine-orientations: write the calibration used (TOML, the .trc's Y-up frame)")
     t.set_defaults(func=run_triangulate)
 
 
@@ -101,8 +110,9 @@ def run_triangulate(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from calibration import ZUP_TO_YUP, load_cameras, transform_world, triangulate
+    from calibration import ZUP_TO_YUP, load_cameras, save_cameras_toml, transform_world, triangulate
     from calibration.io_points import write_points_csv
+    from takeoff.errors import InputError
     from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
     from takeoff.keypoints import load_keypoints
     from takeoff.opensim_files import write_trc
@@ -112,14 +122,24 @@ def run_triangulate(args: argparse.Namespace) -> int:
     if up == "z":
         cameras = transform_world(cameras, ZUP_TO_YUP)
     series = load_keypoints(args.keypoints if len(args.keypoints) > 1 else args.keypoints[0], args.skeleton)
-    outputs = [p for p in (args.out, args.csv, args.summary_json) if p is not None]
+    outputs = [p for p in (args.out, args.csv, args.summary_json, args.refined_cameras) if p is not None]
     for out in outputs:
         refuse_to_overwrite_input(out, [args.cameras, *args.keypoints])
+    if args.refined_cameras and not args.refine_orientations:
+        raise InputError("--refined-cameras needs --refine-orientations")
+    settings = dict(min_confidence=args.min_confidence, max_reprojection_px=args.max_reprojection_px,
+                    refine=args.refine, reject_above_threshold=not args.keep_above_threshold,
+                    handle_lr_swap=args.lr_swap, camera_search=args.camera_search)
+    refinement = None
+    if args.refine_orientations:
+        start = time.perf_counter()
+        refinement = _refine_orientations(series, cameras, args.refine_folds, settings)
+        refinement["seconds"] = round(time.perf_counter() - start, 3)
+        cameras = refinement.pop("cameras")
+        if args.refined_cameras:
+            save_cameras_toml(cameras, args.refined_cameras)
     start = time.perf_counter()
-    result = triangulate(series, cameras, min_confidence=args.min_confidence,
-                         max_reprojection_px=args.max_reprojection_px, refine=args.refine,
-                         reject_above_threshold=not args.keep_above_threshold, handle_lr_swap=args.lr_swap,
-                         camera_search=args.camera_search)
+    result = triangulate(series, cameras, **settings)
     elapsed = time.perf_counter() - start
     fps = args.fps or 60.0
     t = np.arange(result.points.shape[0]) / fps
@@ -129,6 +149,8 @@ def run_triangulate(args: argparse.Namespace) -> int:
     s = result.summary
     s.update({"calibration": str(args.cameras), "world_up_in_calibration": up, "fps": fps,
               "triangulation_seconds": round(elapsed, 4)})
+    if refinement is not None:
+        s["orientation_refinement"] = refinement
     if args.summary_json:
         atomic_write_text(args.summary_json, json.dumps(s, indent=1))
     note = "" if args.fps else " (assumed 60 fps; give --fps)"
@@ -138,5 +160,28 @@ def run_triangulate(args: argparse.Namespace) -> int:
           f"{s['median_reprojection_error_px']} px; {s['n_points_triangulated']}/{s['n_points']} points, "
           f"{s['n_points_rejected']} rejected; cameras excluded: {s['camera_excluded_count']}"
           + (f"; views relabelled left<->right: {s['camera_lr_swapped_frames']}" if args.lr_swap else ""))
-    print(f"wrote {args.out}" + "".join(f", {p}" for p in (args.csv, args.summary_json) if p))
+    print(f"wrote {args.out}" + "".join(f", {p}" for p in (args.csv, args.summary_json, args.refined_cameras) if p))
     return 0
+
+
+def _refine_orientations(series, cameras, folds: int, settings: dict) -> dict:
+    """calibration.refine_orientations with the held-out check; returns its summary, 'kept', and 'cameras' (the
+    refined ones where kept, else the originals). Prints what it did."""
+    from calibration import refine_orientations
+
+    r = refine_orientations(series, cameras, folds=folds, **settings)
+    out = r.summary()
+    held = r.held_out
+    kept = held is None or (held["error_after_px"] is not None and held["error_before_px"] is not None
+                            and held["error_after_px"] < held["error_before_px"])
+    out["kept"] = bool(kept)
+    out["cameras"] = r.cameras if kept else dict(cameras)
+    turned = ", ".join(f"{n} {d:.2f}" for n, d in r.rotation_change_deg.items())
+    check = ("" if held is None else f"; held out ({held['folds']} blocks, each triangulated with the cameras refined "
+             f"on the others): {held['error_before_px']:.2f} -> {held['error_after_px']:.2f} px, views "
+             f"{held['views_before']:.2f} -> {held['views_after']:.2f}")
+    print(f"camera orientations refined on the keypoints (deg: {turned}): mean reprojection "
+          f"{r.error_before_px:.2f} -> {r.error_after_px:.2f} px{check}"
+          + ("" if kept else "; NOT kept (the held-out error did not fall): the calibration is used as given"),
+          file=sys.stderr)
+    return out
