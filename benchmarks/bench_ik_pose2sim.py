@@ -6,7 +6,10 @@ Pipeline: triangulate (Qualisys calibration, Z up -> Y up) -> gap fill (<= 0.1 s
 (cutoff by Winter's residual analysis unless --cutoff) -> scale_model(segment_scales_from_keypoints) -> IK
 with weights = mean 2D confidence x reprojection-error factor.
 
-    python benchmarks/bench_ik_pose2sim.py [--cutoff HZ|auto|none] [--no-scale] [--json OUT]
+    python benchmarks/bench_ik_pose2sim.py [--cutoff HZ|auto|none] [--no-scale] [--refine-orientations] [--json OUT]
+
+``--refine-orientations``: the cameras first turned about their centres to fit the keypoints
+(``calibration.refine_orientations``, as ``takeoff triangulate --refine-orientations``).
 """
 from __future__ import annotations
 
@@ -26,10 +29,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cutoff", default="auto", help="Hz, 'auto' (residual analysis) or 'none'")
     ap.add_argument("--no-scale", action="store_true", help="use the unscaled default model")
+    ap.add_argument("--refine-orientations", action="store_true",
+                    help="refine the camera orientations on the keypoints before triangulating")
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args(argv)
 
-    from calibration import ZUP_TO_YUP, load_cameras, triangulate
+    from calibration import ZUP_TO_YUP, load_cameras, refine_orientations, triangulate
     from takeoff.keypoints import load_keypoints
     from takeoff.kinematics.filtering import lowpass, optimal_cutoff
     from takeoff.kinematics.gapfill import fill_gaps
@@ -40,6 +45,8 @@ def main(argv=None) -> int:
     series = load_keypoints(DEMO / "keypoints_blazepose")
     names = list(next(iter(series.values())).names)
     fps = next(iter(series.values())).fps or 60.0
+    if args.refine_orientations:
+        cams = refine_orientations(series, cams).cameras
     tic = time.perf_counter()
     tri = triangulate(series, cams)
     t_tri = time.perf_counter() - tic
@@ -87,7 +94,8 @@ def main(argv=None) -> int:
             "per_keypoint_rmse_cm": {k: round(100 * v, 2) for k, v in res.marker_rmse().items()}}
     print(f"Pose2Sim demo, {n} frames, {len(res.marker_names)} BlazePose keypoints, default model {scaled}, "
           f"cutoff {'none' if cutoff is None else f'{cutoff:.1f} Hz'}")
-    print(f"triangulation: mean reprojection error {figs['mean_reprojection_error_px']:.2f} px")
+    print(f"triangulation: mean reprojection error {figs['mean_reprojection_error_px']:.2f} px"
+          + (" (camera orientations refined on the keypoints)" if args.refine_orientations else ""))
     print(f"IK: mean marker RMSE {100 * unweighted:.2f} cm (median {100 * figs['median_rmse_m']:.2f}, max "
           f"{100 * figs['max_rmse_m']:.2f}); target <= 3.5 cm; {figs['ms_per_frame']:.1f} ms/frame")
     worst = sorted(figs["per_keypoint_rmse_cm"].items(), key=lambda kv: -kv[1])[:5]
