@@ -291,6 +291,13 @@ def main() -> int:
           f"refined on the other 75 frames) {held['error_before_px']:.2f} -> {held['error_after_px']:.2f} px, "
           f"views {held['views_before']:.2f} -> {held['views_after']:.2f}; per block "
           + ", ".join(f"{f['error_before_px']:.2f} -> {f['error_after_px']:.2f}" for f in held["per_fold"]))
+    t_alone = []
+    for _ in range(3):
+        t = time.perf_counter()
+        refine_orientations(kp, cams, min_confidence=0.3, max_reprojection_px=15.0)
+        t_alone.append(time.perf_counter() - t)
+    print(f"refinement alone (no held-out check): {min(t_alone):.2f} s (best of 3); then the clip triangulates with "
+          f"the refined cameras like any calibration (above)")
     held_points, held_err, held_used = held_out_reconstruction(kp, cams)
 
     p2s = {a: pose2sim_run(cams, kp, names, association=a) for a in (True, False)}

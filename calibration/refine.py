@@ -10,13 +10,15 @@ centre to fit the keypoints: 3 parameters per camera. Centres, intrinsics and di
     exclusion as ``triangulate``); then Gauss-Newton on all camera rotations and all points together (the
     point blocks eliminated by the Schur complement), soft-L1 weights on the confidence-weighted residuals
     (IRLS, scale 1.4826 x their median), with the centroid of the points held where the given calibration
-    puts it; stop when no camera turns by more than ``tol_deg`` in a round.
+    puts it; stop when the mean reprojection error after camera exclusion falls by less than ``tol_px`` in a
+    round (the best round's cameras are kept). On the demo the error settles after 2-3 rounds while some
+    rotations still move by ~0.2 deg: the keypoints determine the orientations to about that.
 
 Why the centroid is held: a shift of the whole reconstruction is close to a rotation of every camera (the
 subject fills a small part of each view), so the keypoints only weakly say where the subject is, and a detector's
-view-dependent bias can move it. Measured on the Pose2Sim demo: left free, the adjustment moves the person 8 cm,
-5 cm of it upwards (the toes' 5th-percentile height above the treadmill goes from 3.5 to 10 cm); held, the
-toes stay at 3-4 cm. The calibration object thus keeps defining where the world (the table) is; the refinement
+view-dependent bias can move it. Measured on the Pose2Sim demo: left free (``hold_centroid=False``), the
+adjustment moves the person 7.6 cm, 4.7 cm of it upwards (the toes' 5th-percentile height above the floor goes
+from 3.5 to 9-10 cm), for 8.00 px against 8.41; held, the toes stay at 3-4 cm. The calibration object thus keeps defining where the world (the table) is; the refinement
 corrects how the views agree. With simulated cameras and unbiased keypoints the free adjustment would also undo
 the shift that the calibration error caused; the held one leaves it (``tests/test_calibration_refine.py``).
 
@@ -139,7 +141,7 @@ def _accumulate(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
 
 
 def _bundle_adjust(cameras: list[Camera], free: np.ndarray, X: np.ndarray, oc, oj, uv, conf,
-                   iterations: int = 8) -> tuple[list[Camera], np.ndarray]:
+                   hold_centroid: bool = True, iterations: int = 4) -> tuple[list[Camera], np.ndarray]:
     """Gauss-Newton on the camera rotations (the cameras with ``free``) and the points X (n, 3), the points'
     centroid held fixed (Lagrange multiplier), soft-L1 weights re-computed each iteration (IRLS) on the
     confidence-weighted residuals. Observations: camera oc (m,), point oj (m,), pixels uv (m, 2), confidence
@@ -192,8 +194,11 @@ def _bundle_adjust(cameras: list[Camera], free: np.ndarray, X: np.ndarray, oc, o
         M[3 * C:, 3 * C:] = -Dinv.sum(axis=0)
         rhs = np.concatenate([gc - Bt.reshape(-1, 3 * C).T @ Dg.ravel(),
                               n * (centroid - X.mean(axis=0)) - Dg.sum(axis=0)])
-        sol = np.linalg.solve(M, rhs)
-        dc, mu = sol[:3 * C], sol[3 * C:]
+        if hold_centroid:
+            sol = np.linalg.solve(M, rhs)
+            dc, mu = sol[:3 * C], sol[3 * C:]
+        else:
+            dc, mu = np.linalg.solve(M[:3 * C, :3 * C], rhs[:3 * C]), np.zeros(3)
         dX = Dg - (DB @ dc) - (Dinv @ mu)
         X += dX
         for c in range(C):
@@ -204,28 +209,42 @@ def _bundle_adjust(cameras: list[Camera], free: np.ndarray, X: np.ndarray, oc, o
     return cams, X
 
 
-def _refine(keypoints, cameras, rounds, tol_deg, min_observations, kw):
-    """Rounds of triangulation (which views each point uses) and bundle adjustment. Returns (cameras,
-    observations per camera, rounds run)."""
+def _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centroid=True):
+    """Rounds of triangulation (which views each point uses) and bundle adjustment, until the mean reprojection
+    error after camera exclusion falls by less than ``tol_px`` in a round (the cameras of the best round are
+    kept). Returns (cameras, observations per camera, rounds run)."""
     data = _arrays(keypoints)
     names = list(keypoints)
     current = dict(cameras)
-    obs_count = {n: 0 for n in names}
+    best, best_err = dict(cameras), np.inf
+    best_obs = obs_count = {n: 0 for n in names}
     centroid = None
     done = 0
-    for done in range(1, rounds + 1):
+    for done in range(1, rounds + 2):
         r = triangulate(keypoints, current, **kw)
         pts = r.points.reshape(-1, 3)
         finite = np.isfinite(pts).all(-1)
         if not finite.any():
             raise InputError("no keypoint could be triangulated: nothing to refine the cameras on")
+        err = float(np.nanmean(r.reprojection_error))
+        if err < best_err:
+            improved = best_err - err
+            best, best_err = dict(current), err
+            if done > 1:
+                best_obs = obs_count
+            if improved < tol_px or done == rounds + 1:
+                break
+        else:
+            break
         X = pts[finite]
         if centroid is None:
             centroid = X.mean(axis=0)
-        X = X - X.mean(axis=0) + centroid          # the gauge (module docstring)
+        if hold_centroid:
+            X = X - X.mean(axis=0) + centroid      # the gauge (module docstring)
         index = -np.ones(len(pts), int)
         index[finite] = np.arange(int(finite.sum()))
         oc, oj, uv, conf = [], [], [], []
+        obs_count = {n: 0 for n in names}
         for ci, name in enumerate(r.camera_names):
             used = np.flatnonzero(r.cameras_used[..., ci].reshape(-1) & finite)
             obs_count[name] = int(used.size)
@@ -238,30 +257,29 @@ def _refine(keypoints, cameras, rounds, tol_deg, min_observations, kw):
             if not f:
                 obs_count[nm] = 0
         cams, _ = _bundle_adjust([current[nm] for nm in r.camera_names], free, X,
-                                 *map(np.concatenate, (oc, oj, uv, conf)))
-        largest = max(_angle_deg(c, current[nm]) for c, nm in zip(cams, r.camera_names))
+                                 *map(np.concatenate, (oc, oj, uv, conf)), hold_centroid=hold_centroid)
+        current = dict(current)
         current.update(dict(zip(r.camera_names, cams)))
-        if largest < tol_deg:
-            break
-    return current, obs_count, done
+    return best, best_obs, done - 1
 
 
 def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], *, rounds: int = 10,
-                        tol_deg: float = 0.01, min_observations: int = 30, max_change_deg: float = 3.0,
-                        folds: int = 0, **triangulate_kwargs) -> OrientationRefinement:
+                        tol_px: float = 0.01, min_observations: int = 30, max_change_deg: float = 3.0,
+                        folds: int = 0, hold_centroid: bool = True, **triangulate_kwargs) -> OrientationRefinement:
     """Turn each camera about its centre to fit the keypoints (module docstring).
 
     keypoints, cameras: as ``triangulate`` (its other settings in ``triangulate_kwargs``, e.g.
     min_confidence, max_reprojection_px). min_observations: a camera used for fewer 2D points is left unchanged.
     max_change_deg: a camera that would turn further is an error (CalibrationError): refinement corrects small
     errors, a camera that moved needs a new calibration. folds: 0 = no cross-validation, else k >= 2 contiguous
-    blocks of at least 10 frames each (see ``OrientationRefinement.held_out``).
+    blocks of at least 10 frames each (see ``OrientationRefinement.held_out``). hold_centroid: keep the points'
+    centroid where the given calibration puts it (default; see the module docstring for why).
     """
     if rounds < 1:
         raise InputError(f"rounds must be >= 1, got {rounds}")
     kw = dict(triangulate_kwargs)
     before, views0, r0 = _quality(keypoints, cameras, kw)
-    refined, obs, done = _refine(keypoints, cameras, rounds, tol_deg, min_observations, kw)
+    refined, obs, done = _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centroid)
     change = {n: _angle_deg(refined[n], cameras[n]) for n in r0.camera_names}
     worst = max(change, key=change.get)
     if change[worst] > max_change_deg:
@@ -270,7 +288,7 @@ def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Came
     after, views1, _ = _quality(keypoints, refined, kw)
     held = None
     if folds:
-        held = _cross_validate(keypoints, cameras, folds, rounds, tol_deg, min_observations, kw)
+        held = _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw, hold_centroid)
     out = dict(cameras)
     out.update({n: refined[n] for n in r0.camera_names})
     return OrientationRefinement(cameras=out, rotation_change_deg=change, observations=obs, rounds=done,
@@ -278,7 +296,8 @@ def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Came
                                  views_after=views1, held_out=held)
 
 
-def _cross_validate(keypoints, cameras, folds, rounds, tol_deg, min_observations, kw) -> dict[str, Any]:
+def _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw,
+                    hold_centroid) -> dict[str, Any]:
     n_frames = next(iter(_arrays(keypoints).values())).shape[0]
     if folds < 2 or n_frames < folds * MIN_FOLD_FRAMES:
         raise InputError(f"cross-validation needs folds >= 2 blocks of at least {MIN_FOLD_FRAMES} frames; "
@@ -287,7 +306,8 @@ def _cross_validate(keypoints, cameras, folds, rounds, tol_deg, min_observations
     rows, pooled = [], {"before": [], "after": [], "views_before": [], "views_after": []}
     for k, test in enumerate(blocks):
         train = np.concatenate([b for j, b in enumerate(blocks) if j != k])
-        refined, _, _ = _refine(_frames(keypoints, train), cameras, rounds, tol_deg, min_observations, kw)
+        refined, _, _ = _refine(_frames(keypoints, train), cameras, rounds, tol_px, min_observations, kw,
+                                hold_centroid)
         test_kp = _frames(keypoints, test)
         row = {"frames": [int(test[0]), int(test[-1])]}
         for label, cams in (("before", cameras), ("after", refined)):

@@ -9,6 +9,7 @@ import pytest
 
 import cli
 from calibration import load_cameras, refine_orientations, synthetic_camera, triangulate
+from calibration.camera import matrix_to_rodrigues
 from calibration.refine import rotated
 from takeoff.errors import CalibrationError, InputError
 from takeoff.keypoints import BLAZEPOSE, load_keypoints
@@ -67,6 +68,11 @@ def test_perturbed_orientations_are_recovered():
         np.testing.assert_allclose(r.cameras[k].center, bad[k].center, atol=1e-9)
         np.testing.assert_allclose(r.cameras[k].K, bad[k].K)
     assert set(r.summary()) >= {"rotation_change_deg", "observations", "rounds", "held_out"}
+    # with unbiased keypoints the free adjustment also undoes the shift: the true cameras back, to the noise
+    free = refine_orientations(kp, bad, hold_centroid=False)
+    assert free.error_after_px < 1.1
+    assert max(np.degrees(np.linalg.norm(matrix_to_rodrigues(free.cameras[k].R @ cams[k].R.T))) for k in cams) < 0.05
+    assert 1000 * np.sqrt(np.nanmean(np.sum((triangulate(kp, free.cameras).points - X) ** 2, axis=-1))) < 10
 
 
 def test_exact_cameras_barely_move():
@@ -102,8 +108,8 @@ def demo(pose2sim_demo):
 
 
 def test_real_demo_held_out(demo):
-    """Measured: 10.08 -> 8.42 px over the clip, 8.66 px on blocks held out of the fit, with more views kept
-    (3.30 -> 3.57) and fewer implausible segment lengths (benchmarks/bench_triangulation.py)."""
+    """Measured: 10.08 -> 8.41 px over the clip, 8.67 px on blocks held out of the fit, with more views kept
+    (3.30 -> 3.59) and fewer implausible segment lengths (benchmarks/bench_triangulation.py)."""
     cams, kp = demo
     r = refine_orientations(kp, cams, folds=4)
     assert r.error_before_px > 10.0 and r.error_after_px < 8.6
@@ -111,7 +117,7 @@ def test_real_demo_held_out(demo):
     assert r.held_out["views_after"] > r.held_out["views_before"] + 0.2
     assert all(f["error_after_px"] < f["error_before_px"] for f in r.held_out["per_fold"])
     assert 0.2 < min(r.rotation_change_deg.values()) and max(r.rotation_change_deg.values()) < 1.5
-    # 3D: segment lengths more than 30 % off their median 56 -> 21, their median deviation smaller in 11 of 14
+    # 3D: segment lengths more than 30 % off their median 56 -> 22, their median deviation smaller in 11 of 14
     # segments, frame-to-frame acceleration median 15.5 -> 11.7 mm/frame^2 (measured); the SD of a few segments
     # (the right arm) grows from a handful of frames
     before, after = _plausibility(triangulate(kp, cams).points), _plausibility(triangulate(kp, r.cameras).points)
@@ -138,6 +144,24 @@ def _plausibility(points):
         outliers += int((np.abs(L - np.median(L)) > 0.3 * np.median(L)).sum())
     acc = np.linalg.norm(points[2:] - 2 * points[1:-1] + points[:-2], axis=-1)
     return {"mad": np.array(mad), "outliers": outliers, "accel_median": float(np.nanmedian(acc))}
+
+
+def test_real_demo_centroid_held_keeps_the_feet_on_the_floor(demo):
+    """Left free, the adjustment lowers the error further (8.00 px) by lifting the person off the floor (toes'
+    5th-percentile height 3.5 -> 9-10 cm): the keypoints do not pin down where the subject is."""
+    cams, kp = demo
+
+    def toes(cameras):
+        P = triangulate(kp, cameras).points
+        return np.array([np.nanpercentile(P[:, BLAZEPOSE.index(k), 2], 5) for k in ("left_foot_index",
+                                                                                      "right_foot_index")])
+
+    base = toes(cams)
+    held = refine_orientations(kp, cams)
+    free = refine_orientations(kp, cams, hold_centroid=False)
+    assert free.error_after_px < held.error_after_px
+    assert np.all(np.abs(toes(held.cameras) - base) < 0.015)
+    assert np.all(toes(free.cameras) - base > 0.04)
 
 
 def test_cli_refine_orientations(tmp_path, pose2sim_demo, capsys):
