@@ -51,8 +51,8 @@ def register(subparsers) -> None:
                         "OpenSim/takeoff (x,y,z -> y,z,x as Pose2Sim). auto: z for .qca.txt, y otherwise")
     t.add_argument("--refine-orientations", action="store_true",
                    help="first turn each camera about its centre to fit the keypoints (a calibration a few tenths "
-                        "of a degree off; calibration.refine), checked on held-out blocks of the clip and kept "
-                        "only where their error falls")
+                        "of a degree off; calibration.refine; >= 3 cameras), checked on held-out blocks of the clip "
+                        "and kept only where their error falls by more than 2 %%")
     t.add_argument("--refine-folds", type=int, default=4,
                    help="with --refine-orientations: blocks of the clip for that check (default 4; 0 = no check, "
                         "always keep)")
@@ -165,23 +165,21 @@ def run_triangulate(args: argparse.Namespace) -> int:
 
 
 def _refine_orientations(series, cameras, folds: int, settings: dict) -> dict:
-    """calibration.refine_orientations with the held-out check; returns its summary, 'kept', and 'cameras' (the
-    refined ones where kept, else the originals). Prints what it did."""
+    """calibration.refine_orientations with the held-out check; returns its summary and 'cameras' (the refined
+    ones where kept, else the originals). Prints what it did."""
     from calibration import refine_orientations
 
     r = refine_orientations(series, cameras, folds=folds, **settings)
     out = r.summary()
+    out["cameras"] = r.cameras if r.kept else dict(cameras)
     held = r.held_out
-    kept = held is None or (held["error_after_px"] is not None and held["error_before_px"] is not None
-                            and held["error_after_px"] < held["error_before_px"])
-    out["kept"] = bool(kept)
-    out["cameras"] = r.cameras if kept else dict(cameras)
     turned = ", ".join(f"{n} {d:.2f}" for n, d in r.rotation_change_deg.items())
     check = ("" if held is None else f"; held out ({held['folds']} blocks, each triangulated with the cameras refined "
              f"on the others): {held['error_before_px']:.2f} -> {held['error_after_px']:.2f} px, views "
              f"{held['views_before']:.2f} -> {held['views_after']:.2f}")
     print(f"camera orientations refined on the keypoints (deg: {turned}): mean reprojection "
           f"{r.error_before_px:.2f} -> {r.error_after_px:.2f} px{check}"
-          + ("" if kept else "; NOT kept (the held-out error did not fall): the calibration is used as given"),
+          + ("" if r.kept else "; NOT kept (the held-out error fell by less than 2 %): the calibration is used as "
+                                  "given"),
           file=sys.stderr)
     return out

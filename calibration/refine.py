@@ -22,6 +22,12 @@ from 3.5 to 9-10 cm), for 8.00 px against 8.41; held, the toes stay at 3-4 cm. T
 corrects how the views agree. With simulated cameras and unbiased keypoints the free adjustment would also undo
 the shift that the calibration error caused; the held one leaves it (``tests/test_calibration_refine.py``).
 
+At least 3 cameras: with 2, turned cameras make the two rays meet as well as the right ones do. Measured on the
+simulated take-off (``benchmarks/bench_refine_synthetic.py``, every camera 0.5 deg off): with 3 or 4 cameras the
+error without the mean offset falls from 60-155 to 32-40 mm (the calibrated cameras: 21-29 mm), the 3D error
+itself from 89-165 to 65-73 mm (the offset that the turned cameras caused stays, as the centroid is held); with 2
+the reprojection error falls to the noise while the 3D error does not.
+
 View-dependent biases of the 2D detector can look like rotations too. ``folds`` tells the two apart on the trial
 itself: the clip is cut into contiguous blocks; each block is triangulated with the cameras refined on the other
 blocks, and its error is compared with that of the given calibration (``OrientationRefinement.held_out``).
@@ -38,6 +44,7 @@ from calibration.triangulation import triangulate
 from takeoff.errors import CalibrationError, InputError
 
 MIN_FOLD_FRAMES = 10
+MIN_CAMERAS = 3
 
 
 @dataclass
@@ -48,7 +55,8 @@ class OrientationRefinement:
     error_before_px / error_after_px: mean reprojection error after camera exclusion over the whole clip, with
     the original / refined cameras; views_before / views_after: mean views per triangulated point;
     held_out: None, or the cross-validation (``folds``): per fold and pooled, the mean error and views of each
-    block with the original cameras and with the cameras refined on the other blocks."""
+    block with the original cameras and with the cameras refined on the other blocks; kept: whether to use the
+    refined cameras: True without a check, else only if the pooled held-out error fell by more than min_gain."""
 
     cameras: dict[str, Camera]
     rotation_change_deg: dict[str, float]
@@ -59,6 +67,7 @@ class OrientationRefinement:
     views_before: float
     views_after: float
     held_out: dict[str, Any] | None = None
+    kept: bool = True
 
     def summary(self) -> dict[str, Any]:
         """Plain JSON-able figures (degrees, px, counts)."""
@@ -66,7 +75,8 @@ class OrientationRefinement:
                "observations": dict(self.observations), "rounds": self.rounds,
                "mean_reprojection_error_px": {"before": round(self.error_before_px, 4),
                                               "after": round(self.error_after_px, 4)},
-               "mean_cameras_used": {"before": round(self.views_before, 4), "after": round(self.views_after, 4)}}
+               "mean_cameras_used": {"before": round(self.views_before, 4), "after": round(self.views_after, 4)},
+               "kept": self.kept}
         if self.held_out is not None:
             out["held_out"] = self.held_out
         return out
@@ -265,18 +275,26 @@ def _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centr
 
 def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], *, rounds: int = 10,
                         tol_px: float = 0.01, min_observations: int = 30, max_change_deg: float = 3.0,
-                        folds: int = 0, hold_centroid: bool = True, **triangulate_kwargs) -> OrientationRefinement:
+                        folds: int = 0, min_gain: float = 0.02, hold_centroid: bool = True,
+                        min_cameras: int = MIN_CAMERAS, **triangulate_kwargs) -> OrientationRefinement:
     """Turn each camera about its centre to fit the keypoints (module docstring).
 
     keypoints, cameras: as ``triangulate`` (its other settings in ``triangulate_kwargs``, e.g.
     min_confidence, max_reprojection_px). min_observations: a camera used for fewer 2D points is left unchanged.
     max_change_deg: a camera that would turn further is an error (CalibrationError): refinement corrects small
     errors, a camera that moved needs a new calibration. folds: 0 = no cross-validation, else k >= 2 contiguous
-    blocks of at least 10 frames each (see ``OrientationRefinement.held_out``). hold_centroid: keep the points'
-    centroid where the given calibration puts it (default; see the module docstring for why).
+    blocks of at least 10 frames each (see ``OrientationRefinement.held_out``); min_gain: the refinement is kept
+    only if the pooled held-out error falls by more than this fraction. hold_centroid: keep the points' centroid
+    where the given calibration puts it (default; see the module docstring for why). min_cameras: below 3 the
+    reprojection error cannot tell turned cameras from right ones (module docstring); 2 only for experiments.
     """
     if rounds < 1:
         raise InputError(f"rounds must be >= 1, got {rounds}")
+    shared = [n for n in keypoints if n in cameras]
+    if len(shared) < max(min_cameras, 2):
+        raise InputError(f"refining camera orientations needs at least {min_cameras} calibrated cameras with "
+                         f"keypoints, found {len(shared)}: with 2 the reprojection error only measures how well "
+                         f"the two rays meet, which turned cameras satisfy as well as right ones")
     kw = dict(triangulate_kwargs)
     before, views0, r0 = _quality(keypoints, cameras, kw)
     refined, obs, done = _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centroid)
@@ -291,9 +309,11 @@ def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Came
         held = _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw, hold_centroid)
     out = dict(cameras)
     out.update({n: refined[n] for n in r0.camera_names})
+    kept = held is None or (held["error_after_px"] is not None and held["error_before_px"] is not None
+                            and held["error_after_px"] < (1.0 - min_gain) * held["error_before_px"])
     return OrientationRefinement(cameras=out, rotation_change_deg=change, observations=obs, rounds=done,
                                  error_before_px=before, error_after_px=after, views_before=views0,
-                                 views_after=views1, held_out=held)
+                                 views_after=views1, held_out=held, kept=bool(kept))
 
 
 def _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw,

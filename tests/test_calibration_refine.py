@@ -80,7 +80,11 @@ def test_exact_cameras_barely_move():
     r = refine_orientations(kp, cams)
     assert max(r.rotation_change_deg.values()) < 0.03
     assert r.error_after_px <= r.error_before_px + 0.01
-    assert r.held_out is None
+    assert r.held_out is None and r.kept
+    # with the check, kept only where the held-out error falls by more than 2 %
+    c = refine_orientations(kp, cams, folds=3)
+    assert c.kept == (c.held_out["error_after_px"] < 0.98 * c.held_out["error_before_px"])
+    assert abs(c.held_out["error_after_px"] - c.held_out["error_before_px"]) < 0.05
 
 
 def test_refusals():
@@ -91,6 +95,8 @@ def test_refusals():
         refine_orientations(kp, cams, folds=4)                          # 4 blocks of 10 need 40 frames
     with pytest.raises(InputError, match="rounds"):
         refine_orientations(kp, cams, rounds=0)
+    with pytest.raises(InputError, match="at least 3"):
+        refine_orientations({k: kp[k] for k in ("c0", "c1")}, cams)
     # a camera seen for too few points is left as given
     sparse = dict(kp)
     sparse["c2"] = kp["c2"].copy()

@@ -85,3 +85,21 @@ def test_ik_finds_the_in_run_crouch_from_a_standing_default(truth):
     for c in ("knee_angle_r", "hip_flexion_r", "pelvis_tilt"):
         j = names.index(c)
         assert np.sqrt(np.mean((ik.q[:, j] - t["q"][:, j]) ** 2)) < np.radians(5), c
+
+
+def test_nudged_rig_turns_each_camera_about_its_centre():
+    from calibration.camera import matrix_to_rodrigues
+    from takeoff.synthetic.render import RenderSetup, camera_rig, nudged_rig
+
+    setup = RenderSetup(n_cameras=4, camera_nudge_deg=0.5, seed=3)
+    cams = camera_rig(setup)
+    assert nudged_rig(cams, RenderSetup(n_cameras=4)) == cams           # no nudge: the calibrated rig
+    moved = nudged_rig(cams, setup)
+    axes = []
+    for k, c in cams.items():
+        rv = matrix_to_rodrigues(moved[k].R @ c.R.T)
+        assert np.degrees(np.linalg.norm(rv)) == pytest.approx(0.5, abs=1e-9)
+        np.testing.assert_allclose(moved[k].center, c.center, atol=1e-12)
+        axes.append(rv / np.linalg.norm(rv))
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(axes) for b in axes[i + 1:]) > 0.1   # own axis each
+    assert all(np.allclose(nudged_rig(cams, setup)[k].R, moved[k].R) for k in cams)           # seeded

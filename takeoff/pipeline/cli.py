@@ -27,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cameras", type=int, default=2, help="number of synthetic cameras (2-4)")
     p.add_argument("--jumps", type=int, default=1, help="synthetic jumps (each its own motion and noise)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the noise and missing points")
+    p.add_argument("--camera-nudge-deg", type=float, default=0.0,
+                   help="turn every camera by this much (random axis) after the calibration frame was filmed")
     p.add_argument("--out", help="keep the synthetic session and results here")
     p.add_argument("--json", action="store_true", help="print the errors as JSON")
     p.set_defaults(func=run_validate)
@@ -61,11 +63,13 @@ def run_validate(args) -> int:
     from takeoff.pipeline.cache import to_jsonable
     from takeoff.pipeline.validate import validate
 
-    report = validate(args.noise, args.cameras, args.out, args.jumps, seed=args.seed)
+    report = validate(args.noise, args.cameras, args.out, args.jumps, seed=args.seed,
+                      camera_nudge_deg=args.camera_nudge_deg)
     if args.json:
         print(json.dumps(to_jsonable(report), indent=1))
         return 0
-    print(f"synthetic take-off, {args.cameras} cameras, {args.noise} px noise")
+    print(f"synthetic take-off, {args.cameras} cameras, {args.noise} px noise"
+          + (f", cameras nudged {args.camera_nudge_deg} deg after calibration" if args.camera_nudge_deg else ""))
     for key, e in report["jumps"].items():
         if "error" in e:
             print(f"{key}: {e['status']}: {e['error']}")

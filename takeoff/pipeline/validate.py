@@ -101,18 +101,22 @@ def jump_errors(result, truth: dict) -> dict:
 
 
 def validate(noise_px: float = 2.0, n_cameras: int = 2, out: str | Path | None = None, jumps: int = 1,
-             quiet: bool = True, seed: int = 0) -> dict:
-    """Write a synthetic session (one athlete), process it, and return the errors of every stage per jump."""
+             quiet: bool = True, seed: int = 0, camera_nudge_deg: float = 0.0) -> dict:
+    """Write a synthetic session (one athlete), process it, and return the errors of every stage per jump.
+    camera_nudge_deg: every camera turned by this much after the calibration frame was filmed (so the
+    calibration no longer quite fits the jumps)."""
     from takeoff.outputs import load_result
     from takeoff.pipeline.run import run_session
     from takeoff.synthetic.render import RenderSetup
     from takeoff.synthetic.session import DEMO_ATHLETES, write_synthetic_session
 
     base = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="takeoff-validate-"))
+    setup = RenderSetup(n_cameras=n_cameras, noise_px=noise_px, seed=seed, camera_nudge_deg=camera_nudge_deg)
     session = write_synthetic_session(base / "session", athletes=DEMO_ATHLETES[:1], jumps_per_athlete=jumps,
-                                      setup=RenderSetup(n_cameras=n_cameras, noise_px=noise_px, seed=seed))
+                                      setup=setup)
     run = run_session(session, base / "results", images=False, quiet=quiet)
-    report = {"noise_px": noise_px, "cameras": n_cameras, "seed": seed, "jumps": {}}
+    report = {"noise_px": noise_px, "cameras": n_cameras, "seed": seed, "camera_nudge_deg": camera_nudge_deg,
+              "jumps": {}}
     for row in run["rows"]:
         key = f"{row['athlete']}_{row['jump']}"
         if row.get("status") != "ok":

@@ -30,6 +30,7 @@ class RenderSetup:
     missing_fraction: float = 0.02            # share of keypoints dropped at random (NaN, confidence 0)
     offsets_frames: tuple[float, ...] = (0.0, 0.37, -0.6, 0.25)   # camera time offsets (frames)
     control_point_noise_px: float = 0.5
+    camera_nudge_deg: float = 0.0             # cameras turned by this much (random axis each) after calibration
     seed: int = 0
 
 
@@ -40,6 +41,22 @@ def camera_rig(setup: RenderSetup) -> dict[str, Camera]:
     dist = np.array([setup.radial_distortion, 0.0, 0.0, 0.0, 0.0])
     return {f"cam{i + 1}": synthetic_camera(f"cam{i + 1}", c, la, setup.focal_px, setup.image_size, dist=dist)
             for i, (c, la) in enumerate(CAMERA_STANDS[: setup.n_cameras])}
+
+
+def nudged_rig(cameras: dict[str, Camera], setup: RenderSetup) -> dict[str, Camera]:
+    """The cameras that film the jumps: the calibrated rig, each camera turned about its centre by
+    ``setup.camera_nudge_deg`` about a random axis (its own generator, seeded by ``setup.seed``, so the rest of
+    the session is the same as without the nudge) -- a camera knocked after the calibration frame was filmed."""
+    if setup.camera_nudge_deg == 0:
+        return dict(cameras)
+    from calibration.refine import rotated
+
+    rng = np.random.default_rng((setup.seed, 7919))
+    out = {}
+    for name, cam in cameras.items():
+        axis = rng.normal(size=3)
+        out[name] = rotated(cam, np.radians(setup.camera_nudge_deg) * axis / np.linalg.norm(axis))
+    return out
 
 
 def control_frame() -> dict[str, np.ndarray]:

@@ -15,7 +15,7 @@ from takeoff.fileio import atomic_path, atomic_write_text
 from takeoff.keypoints import skeleton_names, write_keypoints_csv
 from takeoff.synthetic.motion import TakeoffSpec
 from takeoff.synthetic.render import (RenderSetup, camera_rig, control_frame, digitise_control_points,
-                                      render_keypoints, write_stick_video)
+                                      nudged_rig, render_keypoints, write_stick_video)
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,7 @@ def write_synthetic_session(folder: str | Path, athletes=DEMO_ATHLETES, jumps_pe
     frame = control_frame()
     _points_csv(folder / "calibration" / "frame.csv", frame, ("x", "y", "z"))
     digitised = digitise_control_points(cameras, frame, setup, rng)
+    filming = nudged_rig(cameras, setup)
     calib_points = {}
     for cam, pts in digitised.items():
         rel = f"calibration/{cam}_points.csv"
@@ -105,12 +106,12 @@ def write_synthetic_session(folder: str | Path, athletes=DEMO_ATHLETES, jumps_pe
             motion = build_motion(model, jspec, athlete, DENSITY)
             times = clip_times(motion, setup.fps)
             key = f"{athlete.id}_J{j + 1}"
-            series = render_keypoints(motion, cameras, SKELETON, names, times, setup, rng)
+            series = render_keypoints(motion, filming, SKELETON, names, times, setup, rng)
             for cam, s in series.items():
                 write_keypoints_csv(folder / "keypoints" / key / f"{cam}.csv", s)
                 if videos:
                     with atomic_path(folder / "videos" / f"{key}_{cam}.mp4") as tmp:   # tmp ends in .mp4
-                        write_stick_video(tmp, s, cameras[cam], setup.fps)
+                        write_stick_video(tmp, s, filming[cam], setup.fps)
             if truth:
                 t = jump_truth(model, motion, athlete, times, SKELETON, names, DENSITY)
                 t["camera_offsets_frames"] = np.array(setup.offsets_frames[: setup.n_cameras])
