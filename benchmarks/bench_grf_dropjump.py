@@ -164,21 +164,31 @@ def main(argv=None) -> int:
     figs["vertical_impulse_whole_Ns"] = {"estimated": imp_est, "measured": imp_meas}
     print(f"net vertical impulse 1.45-2.14 s: estimated {imp_est:.1f} N·s, measured {imp_meas:.1f} N·s")
     # timing sensitivity (a diagnosis, not a method): the default estimate against the plates read tau later
-    sens = {}
-    for tau in (-0.006, -0.003, 0.003, 0.006, 0.010):
-        shifted = resample_loads(t_grf, read_grf_mot(DATA / "DJ1_grf.mot", "1:calcn_r,2:calcn_l")[1], time + tau)
-        y = shifted["calcn_r"].force[:, 1] + shifted["calcn_l"].force[:, 1]
-        sens[tau] = float(100 * _rmse(de.total_force()[:, 1], y, masks["whole"]) / bw)
+    sens = _timing_sensitivity(de.total_force()[:, 1], time, masks["whole"], bw)
     figs["default_vertical_bw_pct_plates_read_later_s"] = sens
     print("timing sensitivity, default vertical % BW with the plates read tau later: "
           + ", ".join(f"{1000 * t:+.0f} ms {v:.1f}" for t, v in sens.items())
           + " (consistent with soft tissue lagging the skeleton at impact, which a rigid-body model leaves out)")
-    figs["own_chain"] = own_chain(model, masks, meas_total, bw, t_grf, time)
+    figs["own_chain"] = own_chain(model, masks, meas_total, bw, time)
     if args.static:
         figs["static1"] = static_trial(model)
     if args.json:
         Path(args.json).write_text(json.dumps(figs, indent=2, default=float))
     return 0
+
+
+def _timing_sensitivity(vertical, time, mask, bw, taus=(-0.006, -0.003, 0.003, 0.006, 0.010)) -> dict:
+    """% BW RMSE of the estimated vertical force (n,) N over ``mask`` against the plates read tau s later."""
+    from takeoff.dynamics import read_grf_mot
+    from takeoff.dynamics.grf_files import resample_loads
+
+    t_grf, loads = read_grf_mot(DATA / "DJ1_grf.mot", "1:calcn_r,2:calcn_l")
+    out = {}
+    for tau in taus:
+        shifted = resample_loads(t_grf, loads, time + tau)
+        y = shifted["calcn_r"].force[:, 1] + shifted["calcn_l"].force[:, 1]
+        out[tau] = float(100 * _rmse(vertical, y, mask) / bw)
+    return out
 
 
 IMPACT = (1.45, 1.54)
@@ -202,15 +212,15 @@ def _takeoff_ik(model, trc: Path, cutoff: str):
         return read_motion(ik, model)
 
 
-def own_chain(model, masks, meas_total, bw, t_grf, time_ref) -> dict:
+def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     """takeoff ik --cutoff auto of DJ1.trc, then the default estimate (and the CoM cutoff rows), the timing
     sensitivity, a breakdown by phase, and the two impact diagnostics (see the module docstring)."""
-    from takeoff.dynamics import estimate_grf, read_grf_mot
+    from scipy.signal import butter, filtfilt
+
+    from takeoff.dynamics import estimate_grf
     from takeoff.dynamics.com_filter import com_consistent_kinematics, com_trajectory
     from takeoff.dynamics.filtering import opensim_coordinate_filter
-    from takeoff.dynamics.grf_files import resample_loads
     from takeoff.kinematics.motion import read_motion
-    from scipy.signal import butter, filtfilt
 
     time, q = _takeoff_ik(model, DATA / "DJ1.trc", "auto")
     if time.shape != time_ref.shape or not np.allclose(time, time_ref):
@@ -246,11 +256,7 @@ def own_chain(model, masks, meas_total, bw, t_grf, time_ref) -> dict:
     print("  default, vertical by phase: " + ", ".join(
         f"{n} {a:.2f}-{b:.2f} s {phases[n]['rmse_bw_pct']:.1f} % BW ({100 * phases[n]['share_of_squared_error']:.0f} % "
         f"of the squared error)" for n, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))))
-    sens = {}
-    for tau in (-0.006, -0.003, 0.003, 0.006, 0.010):
-        shifted = resample_loads(t_grf, read_grf_mot(DATA / "DJ1_grf.mot", "1:calcn_r,2:calcn_l")[1], time + tau)
-        y = shifted["calcn_r"].force[:, 1] + shifted["calcn_l"].force[:, 1]
-        sens[tau] = float(100 * _rmse(de.total_force()[:, 1], y, masks["whole"]) / bw)
+    sens = _timing_sensitivity(de.total_force()[:, 1], time, masks["whole"], bw)
     out["default_vertical_bw_pct_plates_read_later_s"] = sens
     print("  timing sensitivity, default vertical % BW with the plates read tau later: "
           + ", ".join(f"{1000 * t:+.0f} ms {v:.1f}" for t, v in sens.items()))

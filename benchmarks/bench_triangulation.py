@@ -233,21 +233,6 @@ def _row(label, err33, err25, points, views, seconds=None):
           f"{q['accel_mean_mm']:6.1f} {t}")
 
 
-def held_out_reconstruction(kp, cams, folds: int = 4):
-    """Each of ``folds`` blocks of frames triangulated with the cameras refined on the other blocks; the blocks
-    put back together: points (F, 33, 3), reprojection error (F, 33), views used (F, 33, C)."""
-    from calibration.refine import _frames
-
-    n = kp[next(iter(kp))].n_frames
-    parts = []
-    for test in np.array_split(np.arange(n), folds):
-        train = np.setdiff1d(np.arange(n), test)
-        c = refine_orientations(_frames(kp, train), cams, min_confidence=0.3, max_reprojection_px=15.0).cameras
-        parts.append(triangulate(_frames(kp, test), c, min_confidence=0.3, max_reprojection_px=15.0))
-    return (np.concatenate([p.points for p in parts]), np.concatenate([p.reprojection_error for p in parts]),
-            np.concatenate([p.cameras_used for p in parts]))
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "pose2sim_demo")
@@ -298,7 +283,8 @@ def main() -> int:
         t_alone.append(time.perf_counter() - t)
     print(f"refinement alone (no held-out check): {min(t_alone):.2f} s (best of 3); then the clip triangulates with "
           f"the refined cameras like any calibration (above)")
-    held_points, held_err, held_used = held_out_reconstruction(kp, cams)
+    held_points, held_err, held_used = (ref.held_out_result[k] for k in ("points", "reprojection_error",
+                                                                         "cameras_used"))
 
     p2s = {a: pose2sim_run(cams, kp, names, association=a) for a in (True, False)}
     for a, (X, e, used, keep) in p2s.items():

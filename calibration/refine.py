@@ -55,7 +55,9 @@ class OrientationRefinement:
     error_before_px / error_after_px: mean reprojection error after camera exclusion over the whole clip, with
     the original / refined cameras; views_before / views_after: mean views per triangulated point;
     held_out: None, or the cross-validation (``folds``): per fold and pooled, the mean error and views of each
-    block with the original cameras and with the cameras refined on the other blocks; kept: whether to use the
+    block with the original cameras and with the cameras refined on the other blocks; held_out_result: each
+    block's triangulation with those cameras, in frame order (``points``, ``reprojection_error``,
+    ``cameras_used``, as ``TriangulationResult``'s); kept: whether to use the
     refined cameras: True without a check, else only if the pooled held-out error fell by more than min_gain."""
 
     cameras: dict[str, Camera]
@@ -67,6 +69,7 @@ class OrientationRefinement:
     views_before: float
     views_after: float
     held_out: dict[str, Any] | None = None
+    held_out_result: dict[str, np.ndarray] | None = None
     kept: bool = True
 
     def summary(self) -> dict[str, Any]:
@@ -304,26 +307,30 @@ def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Came
         raise CalibrationError(f"camera {worst} would turn by {change[worst]:.2f} deg to fit the keypoints (limit "
                                f"{max_change_deg} deg): its calibration is not for this recording; recalibrate it")
     after, views1, _ = _quality(keypoints, refined, kw)
-    held = None
+    held, held_result = None, None
     if folds:
-        held = _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw, hold_centroid)
+        held, held_result = _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw,
+                                            hold_centroid)
     out = dict(cameras)
     out.update({n: refined[n] for n in r0.camera_names})
     kept = held is None or (held["error_after_px"] is not None and held["error_before_px"] is not None
                             and held["error_after_px"] < (1.0 - min_gain) * held["error_before_px"])
     return OrientationRefinement(cameras=out, rotation_change_deg=change, observations=obs, rounds=done,
                                  error_before_px=before, error_after_px=after, views_before=views0,
-                                 views_after=views1, held_out=held, kept=bool(kept))
+                                 views_after=views1, held_out=held, held_out_result=held_result, kept=bool(kept))
 
 
 def _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw,
-                    hold_centroid) -> dict[str, Any]:
+                    hold_centroid) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The held-out check: (figures, the blocks' triangulation with the cameras refined on the other blocks,
+    put back in frame order: points (F, K, 3), reprojection_error (F, K), cameras_used (F, K, C))."""
     n_frames = next(iter(_arrays(keypoints).values())).shape[0]
     if folds < 2 or n_frames < folds * MIN_FOLD_FRAMES:
         raise InputError(f"cross-validation needs folds >= 2 blocks of at least {MIN_FOLD_FRAMES} frames; "
                          f"{n_frames} frames, {folds} folds asked (ask for fewer, or 0 for no check)")
     blocks = np.array_split(np.arange(n_frames), folds)
     rows, pooled = [], {"before": [], "after": [], "views_before": [], "views_after": []}
+    held = []
     for k, test in enumerate(blocks):
         train = np.concatenate([b for j, b in enumerate(blocks) if j != k])
         refined, _, _ = _refine(_frames(keypoints, train), cameras, rounds, tol_px, min_observations, kw,
@@ -336,12 +343,16 @@ def _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations,
             pooled[label].append(r.reprojection_error[ok])
             pooled["views_" + label].append(r.cameras_used.sum(-1)[ok])
             row[f"error_{label}_px"] = round(float(r.reprojection_error[ok].mean()), 4) if ok.any() else None
+        held.append(r)
         rows.append(row)
 
     def mean(parts):
         v = np.concatenate(parts)
         return round(float(v.mean()), 4) if v.size else None
 
-    return {"folds": folds, "per_fold": rows, "error_before_px": mean(pooled["before"]),
-            "error_after_px": mean(pooled["after"]), "views_before": mean(pooled["views_before"]),
-            "views_after": mean(pooled["views_after"])}
+    figures = {"folds": folds, "per_fold": rows, "error_before_px": mean(pooled["before"]),
+               "error_after_px": mean(pooled["after"]), "views_before": mean(pooled["views_before"]),
+               "views_after": mean(pooled["views_after"])}
+    result = {name: np.concatenate([getattr(r, name) for r in held])
+              for name in ("points", "reprojection_error", "cameras_used")}
+    return figures, result
