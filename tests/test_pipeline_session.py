@@ -112,3 +112,31 @@ def test_dask_local_cluster():
     pytest.importorskip("dask.distributed")
     out = run_jobs([("a", 1), ("b", 2)], _job, n_jobs=1, executor="dask")
     assert out[0].value == 10 and out[1].stage == "triangulation"
+
+
+@pytest.mark.parametrize("n_cameras, nudge_deg, flagged", [(3, 0.0, False), (3, 0.2, True), (2, 0.5, None)])
+def test_calibration_check_flags_a_camera_moved_since_calibration(tmp_path, n_cameras, nudge_deg, flagged):
+    """The synthetic session with every camera turned after the calibration frame was filmed: with 3 cameras the
+    check flags 0.2 deg (measured: the error would fall 3.04 -> 1.42 px) and not the calibrated rig (1.43 ->
+    1.40 px); with 2 cameras it does not run."""
+    from takeoff.pipeline.process import stage_calibration_check, stage_cameras, stage_keypoints, stage_sync
+    from takeoff.synthetic.render import RenderSetup
+    from takeoff.synthetic.session import DEMO_ATHLETES, write_synthetic_session
+
+    folder = write_synthetic_session(tmp_path / "s", athletes=DEMO_ATHLETES[:1], jumps_per_athlete=1,
+                                     setup=RenderSetup(n_cameras=n_cameras, camera_nudge_deg=nudge_deg))
+    session = load_session(folder)
+    jump = session.jumps[0]
+    cache = StageCache(tmp_path / "cache")
+    series = stage_keypoints(session, jump, cache)
+    cameras, _ = stage_cameras(session, cache)
+    synced, _ = stage_sync(session, jump, series, cameras)
+    check = stage_calibration_check(session, synced, cameras)
+    if flagged is None:
+        assert check is None
+        return
+    assert check["flagged"] is flagged
+    if flagged:
+        assert check["fall"] > 0.3 and "check that no camera moved" in check["message"]
+    else:
+        assert check["fall"] < 0.05 and "message" not in check

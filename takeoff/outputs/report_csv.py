@@ -105,6 +105,7 @@ def jump_summary(r: JumpResult) -> dict:
             "max_reserve_Nm": _num(q.get("max_reserve_Nm")),
             "frames_filled": int(q.get("frames_filled") or 0),
             "status": q.get("status", "ok"),
+            "warnings": "; ".join(q.get("warnings") or []),
         }
     for coord in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l", "ankle_angle_l"):
         name = f"{coord}_moment"

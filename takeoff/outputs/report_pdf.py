@@ -121,11 +121,15 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         body = [[r["jump"], r["frames"], r["cameras"], _fmt(r["reprojection_mean_px"], 1),
                  _fmt(100 * r["marker_rmse_mean_m"], 2), _fmt(r["residual_force_rms_N"], 1),
                  _fmt(r["residual_moment_rms_Nm"], 1), _fmt(r["max_reserve_Nm"], 1), r["frames_filled"],
-                 r["status"]] for r in rows]
+                 r["status"] + (", check calibration" if r.get("warnings") else "")] for r in rows]
         for f in failed or []:
             body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
         _table(ax, header, body, fontsize=9, col_widths=[0.06, 0.07, 0.08, 0.11, 0.09, 0.09, 0.09, 0.08, 0.1, 0.18])
+        warned = [f"{r['jump']}: {r['warnings']}" for r in rows if r.get("warnings")]
+        if warned:
+            fig.text(0.05, 0.22, "Warnings: " + "; ".join(w[:240] for w in warned), fontsize=8, wrap=True,
+                     color="#a60")
         if failed:
             fig.text(0.05, 0.28, "Failed jumps: " + "; ".join(f"{f.get('jump')}: {f.get('error', '')[:120]}"
                                                                for f in failed), fontsize=8, wrap=True, color="#a00")

@@ -155,6 +155,39 @@ def stage_sync(session: Session, jump: JumpSpec, series: dict, cameras: dict):
     return apply_offsets(series, report.offsets, n_frames=n_out), report
 
 
+CALIBRATION_CHECK_GAIN = 0.10   # fall of the reprojection error that flags a calibration which no longer fits
+
+
+def stage_calibration_check(session: Session, synced: dict, cameras: dict) -> dict | None:
+    """With >= 3 cameras: how far each camera would turn about its centre to fit this jump's keypoints and how
+    much the reprojection error would fall then (``calibration.refine_orientations``; the cameras used are not
+    changed). A fall of more than 10 % flags the calibration: a camera moved since it was calibrated.
+    Measured on the synthetic take-off (3 and 4 cameras, 2 seeds): cameras as calibrated 0-2 %; every camera
+    nudged by 0.1 deg after calibration 10-54 %, by 0.2 deg 28-71 %, by 0.5 deg 58-78 %. None below 3
+    cameras (the reprojection error cannot tell there, see ``calibration.refine``)."""
+    import calibration
+    from takeoff.errors import CalibrationError
+
+    p = session.processing
+    if len(synced) < calibration.refine.MIN_CAMERAS:
+        return None
+    try:
+        r = calibration.refine_orientations(synced, cameras, min_confidence=p.min_confidence,
+                                            max_reprojection_px=p.max_reprojection_px)
+    except CalibrationError as exc:
+        return {"flagged": True, "message": f"calibration does not fit this jump: {exc}"}
+    gain = 1.0 - r.error_after_px / r.error_before_px if r.error_before_px > 0 else 0.0
+    out = {"error_before_px": r.error_before_px, "error_after_px": r.error_after_px, "fall": gain,
+           "rotation_change_deg": r.rotation_change_deg, "flagged": bool(gain > CALIBRATION_CHECK_GAIN)}
+    if out["flagged"]:
+        worst = max(r.rotation_change_deg, key=r.rotation_change_deg.get)
+        out["message"] = (f"calibration may not fit this jump: turning the cameras by up to "
+                          f"{r.rotation_change_deg[worst]:.2f} deg ({worst}) would lower the reprojection error "
+                          f"{r.error_before_px:.2f} -> {r.error_after_px:.2f} px; check that no camera moved "
+                          f"since the calibration, or recalibrate")
+    return out
+
+
 def stage_triangulate(session: Session, synced: dict, cameras: dict):
     import calibration
 
@@ -271,6 +304,14 @@ def process_jump(job: JumpJob) -> dict:
     series = log.run("keypoints", stage_keypoints, session, jump, cache)
     cameras, calib_report = log.run("calibration", stage_cameras, session, cache)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
+    check = log.run("calibration check", lambda: cache.run(
+        "calibration_check", (digest({c: s.data for c, s in synced.items()}), {c: vars(cam) for c, cam in
+                                                                               cameras.items()},
+                              p.min_confidence, p.max_reprojection_px),
+        lambda: stage_calibration_check(session, synced, cameras)))
+    warnings = [check["message"]] if check and check["flagged"] else []
+    for w in warnings:
+        print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
     names = next(iter(synced.values())).names
     fps = session.cameras.fps
     tri = log.run("triangulation", lambda: cache.run(
@@ -383,6 +424,8 @@ def process_jump(job: JumpJob) -> dict:
         "com_shift_rms_m": float(com_info.shift_rms_m),
         "aero_frames_outside_database": int(np.sum(loads.outside)) if hasattr(loads, "outside") else 0,
         "calibration": calib_report,
+        "calibration_check": check,
+        "warnings": warnings,
         "triangulation": tri.summary,
         "status": "ok",
     }
