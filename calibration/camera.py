@@ -22,6 +22,14 @@ def rodrigues_to_matrix(rvec) -> np.ndarray:
     return np.eye(3) + np.sin(theta) * kx + (1 - np.cos(theta)) * kx @ kx
 
 
+def skew(v) -> np.ndarray:
+    """(..., 3) vectors -> (..., 3, 3) cross-product matrices: ``skew(a) @ b == np.cross(a, b)``."""
+    v = np.asarray(v, dtype=float)
+    z = np.zeros(v.shape[:-1])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
 def matrix_to_rodrigues(R) -> np.ndarray:
     """(3, 3) rotation matrix -> (3,) axis*angle (rad)."""
     import cv2

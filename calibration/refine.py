@@ -39,7 +39,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from calibration.camera import Camera, distort_normalized, matrix_to_rodrigues, rodrigues_to_matrix
+from calibration.camera import Camera, distort_normalized, matrix_to_rodrigues, rodrigues_to_matrix, skew
 from calibration.triangulation import triangulate
 from takeoff.errors import CalibrationError, InputError
 
@@ -115,13 +115,6 @@ def _quality(keypoints, cameras, kw) -> tuple[float, float, Any]:
     return err, views, r
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(..., 3) -> (..., 3, 3) cross-product matrices."""
-    z = np.zeros(v.shape[:-1])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
-
-
 def _projection_jacobians(camera: Camera, X: np.ndarray):
     """Pixels u (m, 2) of X (m, 3) and their Jacobians: du/dX (m, 2, 3) and du/d delta (m, 2, 3) for the camera
     turned by a small rotation delta (camera axes). Lens distortion by central differences."""
@@ -143,7 +136,7 @@ def _projection_jacobians(camera: Camera, X: np.ndarray):
     u = xy_d @ K2.T + camera.K[:2, 2]
     du_dpc = K2 @ J @ dxy_dpc                                                          # (m, 2, 3)
     # pc = R (X - C): d pc / dX = R; turned by delta: pc -> pc + delta x pc, d pc / d delta = -[pc]x
-    return u, du_dpc @ camera.R, -du_dpc @ _skew(pc)
+    return u, du_dpc @ camera.R, -du_dpc @ skew(pc)
 
 
 def _accumulate(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:

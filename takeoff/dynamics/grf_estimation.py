@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from calibration.camera import skew
 from takeoff.dynamics.external_loads import shift_moment
 from takeoff.dynamics.inverse_dynamics import (IDResult, _check_arrays, _result, build_loads, model_with_gravity,
                                                rnea_with_loads, root_body)
@@ -159,13 +160,6 @@ def _contact_array(contact, n: int) -> np.ndarray:
 
 
 # -- the balance --------------------------------------------------------------------------------------------
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(n, 3) -> (n, 3, 3) cross-product matrices."""
-    z = np.zeros(v.shape[0])
-    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], 1), np.stack([v[:, 2], z, -v[:, 0]], 1),
-                     np.stack([-v[:, 1], v[:, 0], z], 1)], axis=1)
-
-
 class _Problem:
     """What the iteration and the lstsq share: foot points, shares, the friction directions, ID runner."""
 
@@ -252,7 +246,7 @@ def _lstsq(pb: _Problem):
     idx = np.flatnonzero(pb.any)
     if pb.table is None:
         # x_k = (F, M) totals; foot s gets share*F at its met2 head and share*M: B = [[I, 0], [S, I]]
-        S = _skew(np.einsum("ns,nsk->nk", pb.share, arm))
+        S = skew(np.einsum("ns,nsk->nk", pb.share, arm))
         B = np.zeros((n, 6, 6))
         B[:, :3, :3] = np.eye(3)
         B[:, 3:, :3] = S

@@ -18,15 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-
-def _skew(a):
-    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+from calibration.camera import skew
 
 
 def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """(n, 3, 3) rotations about ``axis`` (normalised here) by ``angle`` (n,)."""
     a = axis / np.linalg.norm(axis)
-    K = _skew(a)
+    K = skew(a)
     K2 = K @ K
     s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
     return np.eye(3) + s * K + (1.0 - c) * K2
@@ -35,7 +33,7 @@ def _rodrigues(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 def _rotvec_matrix(v: np.ndarray) -> np.ndarray:
     th = np.linalg.norm(v)
     if th < 1e-12:
-        return np.eye(3) + _skew(v)
+        return np.eye(3) + skew(v)
     return _rodrigues(v / th, np.array([th]))[0]
 
 
@@ -45,17 +43,10 @@ def _matrix_rotvec(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R).as_rotvec()
 
 
-def _skew_batch(v: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) skew matrices of (..., 3) vectors."""
-    z = np.zeros(v.shape[:-1])
-    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1), np.stack([v[..., 2], z, -v[..., 0]], -1),
-                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
-
-
 def _left_jacobian_batch(r: np.ndarray) -> np.ndarray:
     """(n, 3, 3) left Jacobians of SO(3) at rotation vectors r (n, 3): exp(r + d) = exp(J d) exp(r)."""
     th = np.linalg.norm(r, axis=1)
-    K = _skew_batch(r)
+    K = skew(r)
     small = th < 1e-8
     ths = np.where(small, 1.0, th)
     a = np.where(small, 0.5, (1 - np.cos(ths)) / ths ** 2)
@@ -130,7 +121,7 @@ class _Chain:
         jac_parts = []
         # T0: rotation vector v0 then translation t0
         d = pos - t0[3:]
-        jac_parts.append(-np.einsum("npij,jk->npik", _skew_batch(d), cols[0][1]))
+        jac_parts.append(-np.einsum("npij,jk->npik", skew(d), cols[0][1]))
         jac_parts.append(np.broadcast_to(np.eye(3), (n, P, 3, 3)))
         for raw, a, phi, R_pre, o_k, R_post, t_after, tk, free_rate in revs:
             w = np.einsum("nij,j->ni", R_pre, a)                              # world axis (n, 3)
@@ -139,11 +130,11 @@ class _Chain:
             proj = (np.eye(3) - np.outer(a, a)) / norm
             Jl = _left_jacobian_batch(a[None, :] * phi[:, None])                # (n, 3, 3)
             M = np.einsum("nij,njk,n->nik", R_pre, Jl, phi) @ proj             # (n, 3, 3)
-            jac_parts.append(-np.einsum("npij,njk->npik", _skew_batch(pos - o_k[:, None, :]), M))
+            jac_parts.append(-np.einsum("npij,njk->npik", skew(pos - o_k[:, None, :]), M))
             if free_rate:
                 jac_parts.append(np.stack([dphi * theta[:, None, None], dphi], axis=-1))
             Mv = R_post @ _left_jacobian(tk[:3])
-            jac_parts.append(-np.einsum("npij,njk->npik", _skew_batch(pos - t_after[:, None, :]), Mv))
+            jac_parts.append(-np.einsum("npij,njk->npik", skew(pos - t_after[:, None, :]), Mv))
             jac_parts.append(np.broadcast_to(R_post[:, None], (n, P, 3, 3)))
         return pos, np.concatenate(jac_parts, axis=-1)
 
