@@ -286,22 +286,13 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
 
 def static_trial(model) -> dict:
     """static1: takeoff IK of the markers, CoM-consistent kinematics, estimate; RMSE vs the plates."""
-    import tempfile
-
-    from cli import main as takeoff_main
     from takeoff.dynamics import estimate_grf, read_grf_mot
     from takeoff.dynamics.com_filter import com_consistent_kinematics
     from takeoff.dynamics.filtering import opensim_coordinate_filter
     from takeoff.dynamics.grf_files import resample_loads
     from takeoff.dynamics.grf_validation import grf_rmse
-    from takeoff.kinematics.motion import read_motion
-    from takeoff.model import save_model
 
-    with tempfile.TemporaryDirectory() as tmp:
-        mj = save_model(model, Path(tmp) / "m.json")
-        ik = Path(tmp) / "static1_ik.mot"
-        takeoff_main(["ik", "--model", str(mj), "--markers", str(DATA / "static1.trc"), "--out", str(ik)])
-        time, q = read_motion(ik, model)
+    time, q = _takeoff_ik(model, DATA / "static1.trc", "none")
     q_f, qd, qdd = opensim_coordinate_filter(q, time, 6.0)
     q2, qd2, qdd2, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time)
     est = estimate_grf(model, q2, qd2, qdd2, time)

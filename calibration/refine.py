@@ -95,24 +95,27 @@ def _angle_deg(a: Camera, b: Camera) -> float:
     return float(np.degrees(np.linalg.norm(matrix_to_rodrigues(a.R @ b.R.T))))
 
 
+def _data(k) -> np.ndarray:
+    """The (n_frames, n_kp, 3) array of one camera's keypoints: a KeypointSeries' ``data`` or the array itself."""
+    return np.asarray(k if isinstance(k, np.ndarray) else k.data, dtype=float)
+
+
 def _arrays(keypoints: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    return {n: np.asarray(getattr(k, "data", k), dtype=float) for n, k in keypoints.items()}
+    return {n: _data(k) for n, k in keypoints.items()}
 
 
 def _frames(keypoints: Mapping[str, Any], index: np.ndarray) -> dict[str, Any]:
-    out = {}
-    for n, k in keypoints.items():
-        data = np.asarray(getattr(k, "data", k))[index]
-        out[n] = replace(k, data=data) if hasattr(k, "__dataclass_fields__") and hasattr(k, "data") else data
-    return out
+    """The keypoints of the frames ``index``, each camera as given (KeypointSeries or array)."""
+    return {n: k[index] if isinstance(k, np.ndarray) else replace(k, data=k.data[index])
+            for n, k in keypoints.items()}
 
 
-def _quality(keypoints, cameras, kw) -> tuple[float, float, Any]:
-    r = triangulate(keypoints, cameras, **kw)
+def _figures(r) -> tuple[float, float]:
+    """Mean reprojection error (px) and mean views per point of a TriangulationResult (NaN if empty)."""
     ok = np.isfinite(r.reprojection_error)
     err = float(r.reprojection_error[ok].mean()) if ok.any() else float("nan")
     views = float(r.cameras_used.sum(-1)[ok].mean()) if ok.any() else float("nan")
-    return err, views, r
+    return err, views
 
 
 def _projection_jacobians(camera: Camera, X: np.ndarray):
@@ -218,11 +221,12 @@ def _bundle_adjust(cameras: list[Camera], free: np.ndarray, X: np.ndarray, oc, o
 def _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centroid=True):
     """Rounds of triangulation (which views each point uses) and bundle adjustment, until the mean reprojection
     error after camera exclusion falls by less than ``tol_px`` in a round (the cameras of the best round are
-    kept). Returns (cameras, observations per camera, rounds run)."""
+    kept). Returns (cameras, observations per camera, rounds run, the triangulation with the given cameras,
+    the triangulation with the returned ones)."""
     data = _arrays(keypoints)
     names = list(keypoints)
     current = dict(cameras)
-    best, best_err = dict(cameras), np.inf
+    best, best_err, best_r, first_r = dict(cameras), np.inf, None, None
     best_obs = obs_count = {n: 0 for n in names}
     centroid = None
     done = 0
@@ -232,10 +236,12 @@ def _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centr
         finite = np.isfinite(pts).all(-1)
         if not finite.any():
             raise InputError("no keypoint could be triangulated: nothing to refine the cameras on")
+        if first_r is None:
+            first_r = r
         err = float(np.nanmean(r.reprojection_error))
         if err < best_err:
             improved = best_err - err
-            best, best_err = dict(current), err
+            best, best_err, best_r = dict(current), err, r
             if done > 1:
                 best_obs = obs_count
             if improved < tol_px or done == rounds + 1:
@@ -266,7 +272,7 @@ def _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centr
                                  *map(np.concatenate, (oc, oj, uv, conf)), hold_centroid=hold_centroid)
         current = dict(current)
         current.update(dict(zip(r.camera_names, cams)))
-    return best, best_obs, done - 1
+    return best, best_obs, done - 1, first_r, best_r
 
 
 def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], *, rounds: int = 10,
@@ -292,14 +298,13 @@ def refine_orientations(keypoints: Mapping[str, Any], cameras: Mapping[str, Came
                          f"keypoints, found {len(shared)}: with 2 the reprojection error only measures how well "
                          f"the two rays meet, which turned cameras satisfy as well as right ones")
     kw = dict(triangulate_kwargs)
-    before, views0, r0 = _quality(keypoints, cameras, kw)
-    refined, obs, done = _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centroid)
+    refined, obs, done, r0, r1 = _refine(keypoints, cameras, rounds, tol_px, min_observations, kw, hold_centroid)
     change = {n: _angle_deg(refined[n], cameras[n]) for n in r0.camera_names}
     worst = max(change, key=change.get)
     if change[worst] > max_change_deg:
         raise CalibrationError(f"camera {worst} would turn by {change[worst]:.2f} deg to fit the keypoints (limit "
                                f"{max_change_deg} deg): its calibration is not for this recording; recalibrate it")
-    after, views1, _ = _quality(keypoints, refined, kw)
+    (before, views0), (after, views1) = _figures(r0), _figures(r1)
     held, held_result = None, None
     if folds:
         held, held_result = _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations, kw,
@@ -326,8 +331,8 @@ def _cross_validate(keypoints, cameras, folds, rounds, tol_px, min_observations,
     held = []
     for k, test in enumerate(blocks):
         train = np.concatenate([b for j, b in enumerate(blocks) if j != k])
-        refined, _, _ = _refine(_frames(keypoints, train), cameras, rounds, tol_px, min_observations, kw,
-                                hold_centroid)
+        refined = _refine(_frames(keypoints, train), cameras, rounds, tol_px, min_observations, kw,
+                          hold_centroid)[0]
         test_kp = _frames(keypoints, test)
         row = {"frames": [int(test[0]), int(test[-1])]}
         for label, cams in (("before", cameras), ("after", refined)):

@@ -304,19 +304,18 @@ def process_jump(job: JumpJob) -> dict:
     series = log.run("keypoints", stage_keypoints, session, jump, cache)
     cameras, calib_report = log.run("calibration", stage_cameras, session, cache)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
+    # the synced keypoints, the cameras and the settings: what the check and the triangulation depend on
+    views_key = (digest({c: s.data for c, s in synced.items()}), {c: vars(cam) for c, cam in cameras.items()},
+                 p.min_confidence, p.max_reprojection_px)
     check = log.run("calibration check", lambda: cache.run(
-        "calibration_check", (digest({c: s.data for c, s in synced.items()}), {c: vars(cam) for c, cam in
-                                                                               cameras.items()},
-                              p.min_confidence, p.max_reprojection_px),
-        lambda: stage_calibration_check(session, synced, cameras)))
+        "calibration_check", views_key, lambda: stage_calibration_check(session, synced, cameras)))
     warnings = [check["message"]] if check and check["flagged"] else []
     for w in warnings:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
     names = next(iter(synced.values())).names
     fps = session.cameras.fps
     tri = log.run("triangulation", lambda: cache.run(
-        "triangulation", (digest({c: s.data for c, s in synced.items()}), {c: vars(cam) for c, cam in cameras.items()},
-                          p.min_confidence, p.max_reprojection_px), lambda: stage_triangulate(session, synced, cameras)))
+        "triangulation", views_key, lambda: stage_triangulate(session, synced, cameras)))
     seen = np.isfinite(tri.points).all(axis=2).sum(axis=1) >= 4
     if not seen.any():
         raise StageError("triangulation", "no keypoint could be triangulated (check the calibration and that the "
