@@ -112,7 +112,7 @@ def run_triangulate(args: argparse.Namespace) -> int:
 
     from calibration import ZUP_TO_YUP, load_cameras, save_cameras_toml, transform_world, triangulate
     from calibration.io_points import write_points_csv
-    from takeoff.errors import InputError
+    from takeoff.errors import InputError, TakeoffError
     from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
     from takeoff.keypoints import load_keypoints
     from takeoff.opensim_files import write_trc
@@ -133,7 +133,11 @@ def run_triangulate(args: argparse.Namespace) -> int:
     refinement = None
     if args.refine_orientations:
         start = time.perf_counter()
-        refinement = _refine_orientations(series, cameras, args.refine_folds, settings)
+        try:
+            refinement = _refine_orientations(series, cameras, args.refine_folds, settings)
+        except TakeoffError as exc:           # name what it was refined on: the calibration and the keypoints
+            raise type(exc)(f"--refine-orientations on {', '.join(map(str, args.keypoints))}: {exc}",
+                            args.cameras) from exc
         refinement["seconds"] = round(time.perf_counter() - start, 3)
         cameras = refinement.pop("cameras")
         if args.refined_cameras:

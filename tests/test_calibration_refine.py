@@ -193,3 +193,16 @@ def test_cli_refine_orientations(tmp_path, pose2sim_demo, capsys):
                      "--refined-cameras", str(tmp_path / "b.toml")])
     assert code != 0 and not (tmp_path / "b.trc").exists() and not (tmp_path / "b.toml").exists()
     assert "--refine-orientations" in capsys.readouterr().err
+
+
+def test_cli_refine_orientations_two_cameras_refused(tmp_path, pose2sim_demo, capsys):
+    import shutil
+
+    for cam in ("cam01", "cam02"):
+        shutil.copytree(pose2sim_demo / "keypoints_blazepose" / f"{cam}_json", tmp_path / "kp" / f"{cam}_json")
+    calib = pose2sim_demo / "calibration" / "Calib.qca.txt"
+    code = cli.main(["triangulate", "--cameras", str(calib), "--keypoints", str(tmp_path / "kp"),
+                     "--out", str(tmp_path / "r.trc"), "--refine-orientations"])
+    err = capsys.readouterr().err
+    assert code != 0 and not (tmp_path / "r.trc").exists()
+    assert str(calib) in err and str(tmp_path / "kp") in err and "at least 3" in err
