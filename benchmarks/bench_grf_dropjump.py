@@ -24,7 +24,9 @@ default estimate against the plates read a few milliseconds earlier or later.
 
 Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cutoff auto`` on DJ1.trc (markers
 low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
-same rows, the same timing sensitivity and a per-window breakdown (landing impact 1.45-1.54 s, push, release).
+same rows, the same timing sensitivity and a per-window breakdown (landing impact 1.45-1.54 s, push, release),
+next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
+an estimate of that bandwidth that made no other error would score).
 
 Last, two diagnostics of how much of the landing impact the kinematics hold (measured, not bounds):
 - the unfiltered kinematics: m (a_CoM + g) from the central second difference of the CoM of OpenSim's IK and of
@@ -167,8 +169,7 @@ def main(argv=None) -> int:
     sens = _timing_sensitivity(de.total_force()[:, 1], time, masks["whole"], bw)
     figs["default_vertical_bw_pct_plates_read_later_s"] = sens
     print("timing sensitivity, default vertical % BW with the plates read tau later: "
-          + ", ".join(f"{1000 * t:+.0f} ms {v:.1f}" for t, v in sens.items())
-          + " (consistent with soft tissue lagging the skeleton at impact, which a rigid-body model leaves out)")
+          + ", ".join(f"{1000 * t:+.0f} ms {v:.1f}" for t, v in sens.items()) + " (a diagnosis, not a method)")
     figs["own_chain"] = own_chain(model, masks, meas_total, bw, time)
     if args.static:
         figs["static1"] = static_trial(model)
@@ -256,6 +257,18 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     print("  default, vertical by phase: " + ", ".join(
         f"{n} {a:.2f}-{b:.2f} s {phases[n]['rmse_bw_pct']:.1f} % BW ({100 * phases[n]['share_of_squared_error']:.0f} % "
         f"of the squared error)" for n, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))))
+    # the bandwidth floor by phase: the plates' own force low-passed at the vertical CoM cutoff the default chose
+    fc_y = float(info.cutoff_hz[1])
+    b, a = butter(4, fc_y / (0.5 / float(np.diff(time).mean())), "low")
+    plates_lp = filtfilt(b, a, meas_total[:, 1])
+    floor = {}
+    for name, (lo, hi) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE), ("whole", WHOLE)):
+        m = (time >= lo - 1e-9) & (time <= hi + 1e-9)
+        floor[name] = float(100 * np.sqrt(np.mean((plates_lp[m] - meas_total[m, 1]) ** 2)) / bw)
+    out["plates_low_passed_at_default_cutoff_by_phase_bw_pct"] = {"cutoff_hz": fc_y, **floor}
+    print(f"  the plates' own vertical force low-passed at the default's vertical CoM cutoff ({fc_y:.1f} Hz), by phase: "
+          + ", ".join(f"{k} {v:.1f}" for k, v in floor.items())
+          + " % BW (what an estimate of that bandwidth with no other error would score)")
     sens = _timing_sensitivity(de.total_force()[:, 1], time, masks["whole"], bw)
     out["default_vertical_bw_pct_plates_read_later_s"] = sens
     print("  timing sensitivity, default vertical % BW with the plates read tau later: "
