@@ -47,7 +47,7 @@ def test_id_matches_opensim_within_5_percent_of_peak(dropjump_model, dropjump):
 
 
 @requires_opensim
-def test_cli_id_and_bad_inputs(dropjump_model, dropjump, tmp_path):
+def test_cli_id_and_bad_inputs(dropjump_model, dropjump, tmp_path, capsys):
     import json
 
     from cli import main
@@ -82,5 +82,10 @@ def test_cli_id_and_bad_inputs(dropjump_model, dropjump, tmp_path):
     with pytest.raises(InputError, match="knee_angle_r"):
         read_motion(bad, dropjump_model)
     assert main(["id", "--model", str(model_json), "--motion", str(bad), "--out", str(out)]) == 1
+    # the built-in model ('default', as takeoff ik takes it) against a motion of another model: named error
+    capsys.readouterr()
+    assert main(["id", "--model", "default", "--motion", str(dropjump / "DJ1_ik.mot"), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "DJ1_ik.mot" in err and "motion lacks" in err and "L5_S1_Flex_Ext" in err
     # refusing to overwrite an input
     assert main(["id", "--model", str(model_json), "--motion", str(bad), "--out", str(bad)]) == 1

@@ -144,7 +144,14 @@ def test_cli_ik_on_triangulated_keypoints(model, demo_points, tmp_path, capsys):
     write_trc(nan_trc, np.arange(len(pts)) / 60.0, names, np.full_like(pts, np.nan))
     assert cli.main(["ik", "--model", "default", "--markers", str(nan_trc), "--out", str(tmp_path / "x.mot"),
                      "--quiet"]) == 1
-    assert "no frame has" in capsys.readouterr().err
+    err_text = capsys.readouterr().err
+    assert "no frame has" in err_text and str(nan_trc) in err_text
+    other = tmp_path / "other_names.trc"
+    write_trc(other, np.arange(len(pts)) / 60.0, [f"x_{n}" for n in names], pts)
+    assert cli.main(["ik", "--model", "default", "--markers", str(other), "--out", str(tmp_path / "x.mot"),
+                     "--quiet"]) == 1
+    err_text = capsys.readouterr().err
+    assert "none of the" in err_text and str(other) in err_text
     assert cli.main(["ik", "--model", "default", "--markers", str(trc), "--out", str(trc)]) == 1
     assert "overwrite" in capsys.readouterr().err
     assert cli.main(["ik", "--model", "default", "--markers", str(trc), "--out", str(tmp_path / "y.mot"),

@@ -16,13 +16,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("id", help="inverse dynamics (measured or kinematics-estimated GRF)",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--model", required=True, help="takeoff model .json (or an OpenSim .osim, imported)")
+    p.add_argument("--model", required=True,
+                   help="takeoff model .json, an OpenSim .osim (imported) or 'default'")
     p.add_argument("--motion", required=True, help="coordinates .mot/.sto (OpenSim IK output or takeoff ik)")
     p.add_argument("--grf", help="measured GRF .mot (OpenSim ExternalLoads columns, ground frame)")
     p.add_argument("--grf-map", default="1:calcn_r,2:calcn_l",
@@ -49,22 +49,6 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="generalised forces .sto")
     p.add_argument("--summary-json", help="write figures (residuals, GRF comparison) as JSON")
     p.set_defaults(func=run_id)
-
-
-def load_any_model(path: str):
-    """A takeoff model from .json, or from an .osim (imported, skeleton only)."""
-    from takeoff.errors import ModelError
-
-    if Path(path).suffix.lower() == ".osim":
-        if "casadi" in sys.modules:
-            raise ModelError("cannot import an .osim in a process that loaded casadi; convert it first with "
-                             "takeoff model import", path)
-        from takeoff.model import import_osim
-
-        return import_osim(path, muscles=None)
-    from takeoff.model import load_model
-
-    return load_model(path)
 
 
 def _intervals(time, mask):
@@ -102,6 +86,8 @@ def run_id(args) -> int:
               "(the pelvis residual carries all of it)", file=sys.stderr)
     if args.grf_out and not args.estimate_grf:
         raise InputError("--grf-out needs --estimate-grf")
+    from takeoff.kinematics.cli import load_any_model
+
     model = load_any_model(args.model)
     time, q = read_motion(args.motion, model)
     cutoff = args.cutoff if args.cutoff and args.cutoff > 0 else None

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 
@@ -46,6 +47,9 @@ def load_any_model(spec: str):
     if path.suffix.lower() == ".osim":
         if not path.is_file():
             raise ModelError("model file not found", path)
+        if "casadi" in sys.modules:    # opensim and casadi do not share a process
+            raise ModelError("cannot import an .osim in a process that loaded casadi; convert it first with "
+                             "takeoff model import", path)
         try:
             return import_osim(path, muscles=None, check_poses=0)
         except ImportError as exc:
@@ -59,7 +63,7 @@ def run_ik(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from takeoff.errors import InputError
+    from takeoff.errors import InputError, TakeoffError
     from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
     from takeoff.kinematics.filtering import lowpass, optimal_cutoff, sample_rate
     from takeoff.kinematics.gapfill import fill_gaps
@@ -104,8 +108,13 @@ def run_ik(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise InputError(f"--cutoff: {exc}") from None
     model = load_any_model(args.model)
-    res = inverse_kinematics(model, pts, md.names, skeleton=args.skeleton, bounds=not args.no_bounds,
-                             show_progress=not args.quiet)
+    try:
+        res = inverse_kinematics(model, pts, md.names, skeleton=args.skeleton, bounds=not args.no_bounds,
+                                 show_progress=not args.quiet)
+    except TakeoffError as exc:
+        if exc.path is not None:
+            raise
+        raise type(exc)(exc.message, args.markers) from None   # name the markers file the points came from
     header = {"takeoff_ik_mean_rmse_m": f"{float(np.nanmean(res.rmse)):.6g}",
               "cutoff_hz": "none" if cutoff is None else f"{cutoff:.4g}"}
     write_model_motion(args.out, time, res.q, model, in_degrees=args.degrees, extra_header=header)
