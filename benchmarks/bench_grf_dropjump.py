@@ -24,7 +24,9 @@ default estimate against the plates read a few milliseconds earlier or later.
 
 Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cutoff auto`` on DJ1.trc (markers
 low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
-same rows, the same timing sensitivity and a per-window breakdown (landing impact 1.45-1.54 s, push, release),
+same rows, the same with ``--distal-motion`` (the shanks' and feet's CoM from ``takeoff ik --cutoff none``,
+unfiltered; on OpenSim's IK the row "default, distal raw" takes them from DJ1_ik.mot), the timing sensitivity, a
+per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
 
@@ -133,6 +135,10 @@ def main(argv=None) -> int:
     figs["default_com_cutoff_hz"] = info.cutoff_hz
     figs["default_iterations"] = de.iterations
     figs["default_residual_rms_in_contact"] = de.residual_rms
+    qx, qdx, qddx, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q)
+    dx = estimate_grf(model, qx, qdx, qddx, time, contact=de.contact)
+    row("default, distal raw", dx.total_force(), {s: dx.grf[s].force for s in SIDES},
+        "  (shanks + feet CoM unfiltered from DJ1_ik.mot)")
     for fc in (6.0, 8.0, 10.0, 12.0):
         q3, qd3, qdd3, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=fc)
         e3 = estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact)
@@ -195,6 +201,21 @@ def _timing_sensitivity(vertical, time, mask, bw, taus=(-0.006, -0.003, 0.003, 0
 IMPACT = (1.45, 1.54)
 PUSH = (1.55, 2.04)
 RELEASE = (2.05, 2.14)
+LANDING2 = (2.57, 2.64)
+
+
+def _by_phase(vertical, meas_vertical, time, bw) -> dict:
+    """Vertical RMSE % BW and share of the squared error in the impact, push and release windows."""
+    phases = {}
+    for name, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE)):
+        m = (time >= a - 1e-9) & (time <= b + 1e-9)
+        e = vertical[m] - meas_vertical[m]
+        phases[name] = {"rmse_bw_pct": float(100 * np.sqrt(np.mean(e ** 2)) / bw),
+                        "share_of_squared_error": float(np.sum(e ** 2))}
+    tot = sum(p["share_of_squared_error"] for p in phases.values())
+    for p in phases.values():
+        p["share_of_squared_error"] /= tot
+    return phases
 
 
 def _takeoff_ik(model, trc: Path, cutoff: str):
@@ -244,19 +265,24 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     for fc in (6.0, 8.0, 10.0):
         q3, qd3, qdd3, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=fc)
         rmse_row(f"  CoM cutoff {fc:.0f} Hz", estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact).total_force())
-    phases = {}
-    for name, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE)):
-        m = (time >= a - 1e-9) & (time <= b + 1e-9)
-        e = de.total_force()[m, 1] - meas_total[m, 1]
-        phases[name] = {"rmse_bw_pct": float(100 * np.sqrt(np.mean(e ** 2)) / bw),
-                        "share_of_squared_error": float(np.sum(e ** 2))}
-    tot = sum(p["share_of_squared_error"] for p in phases.values())
-    for p in phases.values():
-        p["share_of_squared_error"] /= tot
-    out["default_by_phase"] = phases
-    print("  default, vertical by phase: " + ", ".join(
-        f"{n} {a:.2f}-{b:.2f} s {phases[n]['rmse_bw_pct']:.1f} % BW ({100 * phases[n]['share_of_squared_error']:.0f} % "
-        f"of the squared error)" for n, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))))
+    # --distal-motion: the shanks' and feet's CoM from the IK of the unfiltered markers, unfiltered
+    _, q_none = _takeoff_ik(model, DATA / "DJ1.trc", "none")
+    q4, qd4, qdd4, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q_none)
+    dd = estimate_grf(model, q4, qd4, qdd4, time, contact=de.contact)
+    rmse_row("  + --distal-motion", dd.total_force())
+    second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)
+    out["second_landing_vertical_bw_pct"] = {}
+    for label, est in (("default", de), ("distal", dd)):
+        out[f"{label}_by_phase"] = _by_phase(est.total_force()[:, 1], meas_total[:, 1], time, bw)
+        out["second_landing_vertical_bw_pct"][label] = float(
+            100 * np.sqrt(np.mean((est.total_force()[second, 1] - meas_total[second, 1]) ** 2)) / bw)
+        phases = out[f"{label}_by_phase"]
+        print(f"  {label}, vertical by phase: " + ", ".join(
+            f"{n} {a:.2f}-{b:.2f} s {phases[n]['rmse_bw_pct']:.1f} % BW ({100 * phases[n]['share_of_squared_error']:.0f} % "
+            f"of the squared error)" for n, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))))
+    sl = out["second_landing_vertical_bw_pct"]
+    print(f"  second landing {LANDING2[0]:.2f}-{LANDING2[1]:.2f} s (the record ends 40 ms later, so both suffer the "
+          f"filter's end effects): vertical default {sl['default']:.1f}, --distal-motion {sl['distal']:.1f} % BW")
     # the bandwidth floor by phase: the plates' own force low-passed at the vertical CoM cutoff the default chose
     fc_y = float(info.cutoff_hz[1])
     b, a = butter(4, fc_y / (0.5 / float(np.diff(time).mean())), "low")
@@ -277,7 +303,7 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     imp = (time >= IMPACT[0] - 1e-9) & (time <= IMPACT[1] + 1e-9)
     raw = {}
     for label, qq in (("OpenSim IK (DJ1_ik.mot)", read_motion(DATA / "DJ1_ik.mot", model)[1]),
-                      ("takeoff ik --cutoff none", _takeoff_ik(model, DATA / "DJ1.trc", "none")[1])):
+                      ("takeoff ik --cutoff none", q_none)):
         c, _, _ = com_trajectory(model, qq)
         a = np.full(len(time), np.nan)
         a[1:-1] = (c[2:, 1] - 2 * c[1:-1, 1] + c[:-2, 1]) / np.diff(time).mean() ** 2

@@ -3,8 +3,9 @@
 Figures (printed by benchmarks/bench_grf_dropjump.py): on OpenSim's IK (DJ1_ik.mot) the takeoff default gives
 17.1 % BW vertical RMSE over the whole contact (the best zero-phase linear filter of this kinematics, fitted to the
 plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik --cutoff auto`` of DJ1.trc, then
-the default estimate) gives 13.5 % (7.8 % after the landing impact). Target 10 % NOT reached. The asserted
-bounds guard those figures against regressions.
+the default estimate) gives 13.5 % (7.8 % after the landing impact), and 11.2 % with ``takeoff id
+--distal-motion`` (the shanks' and feet's CoM from the IK of the unfiltered markers). Target 10 % NOT reached.
+The asserted bounds guard those figures against regressions.
 """
 from __future__ import annotations
 
@@ -116,3 +117,45 @@ def test_own_chain_from_markers_vs_plates(dj, dropjump, tmp_path):
     x, y, z = _total_rmse_bw(est, meas, time, model)
     print(f"own chain: RMSE % BW x {x:.1f} y {y:.1f} z {z:.1f}")
     assert y < 14.5 and x < 11.5 and z < 7.5
+
+
+@requires_opensim
+def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
+    """takeoff id --estimate-grf --distal-motion (the shanks' and feet's CoM from the IK of the unfiltered
+    markers): measured 11.2 % BW vertical against 13.5 % without it (benchmarks/bench_grf_dropjump.py); X gets
+    worse (10.7 -> 12.0 %), which the bound on X records. Bad input: other frames, no estimate."""
+    import json
+
+    from cli import main as takeoff_main
+    from takeoff.model import save_model
+    from takeoff.opensim_files import read_storage, write_storage
+
+    model = dj[0]
+    mj = save_model(model, tmp_path / "m.json")
+    q_auto, q_raw = tmp_path / "q_auto.mot", tmp_path / "q_raw.mot"
+    for out, cutoff in ((q_auto, "auto"), (q_raw, "none")):
+        assert takeoff_main(["ik", "--model", str(mj), "--markers", str(dropjump / "DJ1.trc"), "--out", str(out),
+                             "--cutoff", cutoff, "--quiet"]) == 0
+    figs = {}
+    for label, extra in (("default", []), ("distal", ["--distal-motion", str(q_raw)])):
+        summ = tmp_path / f"{label}.json"
+        assert takeoff_main(["id", "--model", str(mj), "--motion", str(q_auto), "--grf", str(dropjump / "DJ1_grf.mot"),
+                             "--estimate-grf", "iterative", "--compare-window", str(WHOLE[0]), str(WHOLE[1]),
+                             "--out", str(tmp_path / f"{label}.sto"), "--summary-json", str(summ)] + extra) == 0
+        s = json.loads(summ.read_text())
+        figs[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
+    assert s["distal_motion"] == str(q_raw)
+    print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}")
+    assert figs["distal"][1] < 12.0 and figs["distal"][1] < figs["default"][1] - 1.5
+    assert figs["distal"][0] < 13.0 and figs["distal"][2] < 7.5
+    # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
+    table = read_storage(q_raw)
+    short = tmp_path / "short.mot"
+    write_storage(short, table.time[:100], table.names, table.values[:100])
+    capsys.readouterr()
+    base = ["id", "--model", str(mj), "--motion", str(q_auto), "--out", str(tmp_path / "x.sto")]
+    assert takeoff_main(base + ["--estimate-grf", "iterative", "--distal-motion", str(short)]) == 1
+    err = capsys.readouterr().err
+    assert str(short) in err and "expected the same frames" in err
+    assert takeoff_main(base + ["--distal-motion", str(q_raw)]) == 1
+    assert "--distal-motion needs --estimate-grf" in capsys.readouterr().err

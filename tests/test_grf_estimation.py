@@ -149,6 +149,49 @@ def test_com_consistent_kinematics_makes_the_grf_follow_the_filtered_com():
         com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=-1.0)
 
 
+def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
+    """q_distal: the CoM acceleration is the rest of the body's, low-passed, plus the shanks' and feet's of
+    q_distal by central differences, mass-weighted (default model: the bodies below each knee); a q_distal of
+    other shape or with unsolved frames is refused; a model without knees is a ModelError."""
+    from takeoff.dynamics.com_filter import (_central_rates, bodies_com, com_consistent_kinematics,
+                                             com_trajectory, shank_and_foot_joints)
+    from takeoff.errors import ModelError
+    from takeoff.kinematics.filtering import derivatives
+    from takeoff.model import load_model
+
+    with pytest.raises(ModelError, match="knee"):          # the toy's legs have no knee
+        shank_and_foot_joints(toy_model())
+    model = load_model()
+    joints = shank_and_foot_joints(model)
+    pm = model.pin_model
+    names = {pm.names[j] for j in joints}
+    assert any(n.startswith("knee") for n in names) and any(n.startswith("ankle") for n in names)
+    assert not any(n.startswith(("hip", "pelvis", "lumbar")) for n in names)
+    t, q, qd, qdd = toy_motion(model, n=80, seed=7)
+    rng = np.random.default_rng(1)
+    q_raw = q + rng.normal(scale=1e-3, size=q.shape)
+    q_dist = q + rng.normal(scale=1e-4, size=q.shape)
+    q2, qd2, qdd2, info = com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=6.0, q_distal=q_dist)
+    c_d, m_d = bodies_com(model, q_dist, joints)
+    assert 0.03 * model.mass < m_d < 0.3 * model.mass
+    c_all, _, _ = com_trajectory(model, q_raw)
+    c_d_raw, _ = bodies_com(model, q_raw, joints)
+    c_rest = (model.mass * c_all - m_d * c_d_raw) / (model.mass - m_d)
+    a_rest = np.stack([derivatives(c_rest[:, k], t, 6.0)[2] for k in range(3)], axis=1)
+    a_d = np.stack([_central_rates(c_d[:, k], t)[2] for k in range(3)], axis=1)
+    target = ((model.mass - m_d) * a_rest + m_d * a_d) / model.mass
+    _, _, a2 = com_trajectory(model, q2, qd2, qdd2)
+    np.testing.assert_allclose(a2, target, atol=1e-8)
+    plain = com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=6.0)[2]
+    assert not np.allclose(qdd2, plain)                                   # the option changes something
+    with pytest.raises(InputError, match="shape"):
+        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=q_dist[:10])
+    gap = q_dist.copy()
+    gap[5] = np.nan
+    with pytest.raises(InputError, match="not solved"):
+        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=gap)
+
+
 def test_table_centre_of_pressure_balances_the_pitch_moment():
     """Holding still on a level table, the GRF must pass under the centre of mass: cop='balance' moves both
     feet's forces along the table to the CoM's x (the pitch residual vanishes), cop='met2' leaves the residual

@@ -1,7 +1,8 @@
 """``takeoff id``: inverse dynamics of a motion with measured or estimated ground reaction forces.
 
     takeoff id --model M --motion q.mot [--grf G.mot --grf-map 1:calcn_r,2:calcn_l]
-               [--estimate-grf iterative|lstsq --grf-out EST.mot] [--table-inclination DEG]
+               [--estimate-grf iterative|lstsq --grf-out EST.mot [--distal-motion Q_RAW.mot]]
+               [--table-inclination DEG]
                [--cutoff HZ] --out id.sto [--summary-json S]
 
 Output: an OpenSim-style generalised-force .sto (``knee_angle_r_moment``, ``pelvis_ty_force``, ...; N·m / N):
@@ -36,6 +37,10 @@ def register(subparsers) -> None:
     p.add_argument("--com-cutoff", default="auto",
                    help="GRF estimation: filter the whole-body CoM on its own at this cutoff (Hz; 'auto' = "
                         "Winter's residual analysis per axis, the default; 'off' = CoM of the filtered angles)")
+    p.add_argument("--distal-motion", metavar="Q_RAW.mot",
+                   help="GRF estimation from lab markers: the IK of the unfiltered markers (takeoff ik --cutoff "
+                        "none; same frames as --motion). The shanks' and feet's CoM is taken from it unfiltered, the "
+                        "rest of the body's from --motion at --com-cutoff. Not for video keypoints")
     p.add_argument("--release-time", type=float, help="GRF = 0 from this time on (s; default: detected)")
     p.add_argument("--table-inclination", type=float, default=0.0,
                    help="table inclination in degrees (positive: descending in +X); gravity is rotated by it")
@@ -77,7 +82,7 @@ def run_id(args) -> int:
     from takeoff.kinematics.motion import read_motion
     from takeoff.opensim_files import write_storage
 
-    inputs = [p for p in (args.model, args.motion, args.grf) if p]
+    inputs = [p for p in (args.model, args.motion, args.grf, args.distal_motion) if p]
     for out in (args.out, args.grf_out, args.summary_json):
         if out:
             refuse_to_overwrite_input(out, inputs)
@@ -86,10 +91,19 @@ def run_id(args) -> int:
               "(the pelvis residual carries all of it)", file=sys.stderr)
     if args.grf_out and not args.estimate_grf:
         raise InputError("--grf-out needs --estimate-grf")
+    if args.distal_motion and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
+        raise InputError("--distal-motion needs --estimate-grf and a --com-cutoff (not 'off')", args.distal_motion)
     from takeoff.kinematics.cli import load_any_model
 
     model = load_any_model(args.model)
     time, q = read_motion(args.motion, model)
+    q_distal = None
+    if args.distal_motion:
+        t_d, q_distal = read_motion(args.distal_motion, model)
+        if t_d.shape != time.shape or not np.allclose(t_d, time, atol=1e-6):
+            raise InputError(f"{len(t_d)} frames ({t_d[0]:g}-{t_d[-1]:g} s) where --motion {args.motion} has "
+                             f"{len(time)} ({time[0]:g}-{time[-1]:g} s): expected the same frames",
+                             args.distal_motion)
     cutoff = args.cutoff if args.cutoff and args.cutoff > 0 else None
     if args.filter == "opensim":
         q_f, qd, qdd = opensim_coordinate_filter(q, time, cutoff)
@@ -124,8 +138,16 @@ def run_id(args) -> int:
                 cut = "auto" if str(args.com_cutoff).lower() == "auto" else float(args.com_cutoff)
             except ValueError:
                 raise InputError(f"--com-cutoff {args.com_cutoff!r}: expected a number (Hz), auto or off") from None
-            q_e, qd_e, qdd_e, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=cut)
+            try:
+                q_e, qd_e, qdd_e, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=cut,
+                                                                   q_distal=q_distal)
+            except InputError as exc:
+                if q_distal is None or exc.path is not None:
+                    raise
+                raise InputError(exc.message, args.distal_motion) from None
             summary["com_cutoff_hz"] = list(info.cutoff_hz)
+            if q_distal is not None:
+                summary["distal_motion"] = str(args.distal_motion)
             summary["com_root_shift_rms_m"] = info.shift_rms_m
         estimate = estimate_grf(model, q_e, qd_e, qdd_e, time, method=args.estimate_grf,
                                 table=table if args.grf_variant == "table" else None, mu=args.mu,

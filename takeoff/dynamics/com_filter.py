@@ -69,6 +69,56 @@ def com_trajectory(model, q, qd=None, qdd=None):
     return c, v, a
 
 
+def shank_and_foot_joints(model) -> list[int]:
+    """Pinocchio joint ids of both legs' shank and foot: the subtree of the joint that moves each leg's knee
+    coordinate (a coordinate named 'knee...'), found by walking up from the foot's GRF body. ModelError if a leg
+    has no such joint above its foot."""
+    from takeoff.dynamics.inverse_dynamics import foot_body
+
+    pm = model.pin_model
+    out: list[int] = []
+    for side in ("right", "left"):
+        body = foot_body(model, side)
+        frame = pm.frames[pm.getFrameId(body)]
+        j = frame.parentJoint if hasattr(frame, "parentJoint") else frame.parent
+        while j > 0:
+            jm = pm.joints[j]
+            if any(model.coordinate_names[i].startswith("knee") for i in range(jm.idx_q, jm.idx_q + jm.nq)):
+                break
+            j = pm.parents[j]
+        if j <= 0:
+            raise ModelError(f"no joint with a knee coordinate ('knee...') above the {side} foot body {body!r}; "
+                             "the distal (shank and foot) CoM needs one", getattr(model, "path", None))
+        out.extend(int(k) for k in pm.subtrees[j])
+    return out
+
+
+def bodies_com(model, q, joints) -> tuple[np.ndarray, float]:
+    """CoM (n, 3) m of the bodies of ``joints`` (pinocchio joint ids) at each frame of q, and their mass kg."""
+    pm = model.pin_model
+    data = pm.createData()
+    masses = np.array([pm.inertias[j].mass for j in joints])
+    levers = [pm.inertias[j].lever for j in joints]
+    c = np.full((q.shape[0], 3), np.nan)
+    for k in range(q.shape[0]):
+        if np.isfinite(q[k]).all():
+            pin.forwardKinematics(pm, data, q[k])
+            c[k] = sum(m * data.oMi[j].act(lv) for j, m, lv in zip(joints, masses, levers)) / masses.sum()
+    return c, float(masses.sum())
+
+
+def _central_rates(x, time):
+    """(x, dx/dt, d2x/dt2) of the samples x (n,) on a uniform time (n,) s by 3-point central differences (the
+    end frames copy their neighbour's rates): the most local estimate, so a kink (touchdown) stays within one
+    frame either side, where an interpolating spline through it rings over several."""
+    dt = float(np.mean(np.diff(time)))
+    v = np.gradient(x, dt)
+    a = np.full_like(x, np.nan)
+    a[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt ** 2
+    a[0], a[-1] = a[1], a[-2]
+    return x, v, a
+
+
 def _cutoffs(c_raw, rate, cutoff):
     if cutoff is None or (isinstance(cutoff, str) and cutoff == "auto"):
         from takeoff.kinematics.filtering import residual_analysis
@@ -80,11 +130,21 @@ def _cutoffs(c_raw, rate, cutoff):
     return tuple(float(x) for x in arr)
 
 
-def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto"):
+def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_distal=None):
     """Shift the root translations of (q, qd, qdd) so that the model CoM follows the CoM of ``q_raw``
     low-passed at ``cutoff`` (Hz: a number, three numbers for x, y, z, or 'auto' = Winter's residual analysis
     per axis). q_raw: (n, nq) unfiltered (or lightly filtered) coordinates; q, qd, qdd: the filtered ones used
-    for the joint angles. Returns (q, qd, qdd, ComFilterInfo) - new arrays, inputs unchanged."""
+    for the joint angles. Returns (q, qd, qdd, ComFilterInfo) - new arrays, inputs unchanged.
+
+    q_distal: (n, nq) coordinates from IK of the unfiltered lab markers, or None. Given, the shanks and feet
+    (``shank_and_foot_joints``) enter the CoM from q_distal unfiltered (central differences)
+    and only the rest of the body from q_raw low-passed (the cutoff, 'auto' included, is then that of the rest's
+    CoM). The feet and shanks stop within a frame or two at touchdown and their markers sit on bone; the other
+    segments' markers sit on soft tissue that rings after the impact. Measured on the drop jump
+    (benchmarks/bench_grf_dropjump.py), takeoff's IK of the markers: vertical GRF RMSE over the landing impact 30 ->
+    22 % BW, whole contact 13.5 -> 11.2 %, but anterior-posterior 10.7 -> 12.0 %; on OpenSim's IK of the same
+    markers no gain (17.1 -> 17.4 %). Hence an option, not the default. Meant for lab markers: the noise of video
+    keypoints would pass into the GRF unfiltered."""
     from takeoff.kinematics.filtering import derivatives, sample_rate
 
     q_raw = np.asarray(q_raw, dtype=float)
@@ -93,8 +153,26 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto"):
     idx = root_translation_indices(model)
     c_raw, _, _ = com_trajectory(model, q_raw)
     rate = sample_rate(np.asarray(time, dtype=float))
-    cut = _cutoffs(c_raw, rate, cutoff)
-    target = [derivatives(c_raw[:, k], time, cut[k]) for k in range(3)]
+    if q_distal is None:
+        cut = _cutoffs(c_raw, rate, cutoff)
+        target = [derivatives(c_raw[:, k], time, cut[k]) for k in range(3)]
+    else:
+        q_distal = np.asarray(q_distal, dtype=float)
+        if q_distal.shape != q_raw.shape:
+            raise InputError(f"q_distal shape {q_distal.shape} differs from q {q_raw.shape}")
+        bad = np.flatnonzero(~np.isfinite(q_distal).all(axis=1) & np.isfinite(q_raw).all(axis=1))
+        if bad.size:
+            raise InputError(f"q_distal has {bad.size} frame(s) not solved (first at t = {time[bad[0]]:g} s); the "
+                             "unfiltered shank and foot CoM needs every frame the motion has")
+        joints = shank_and_foot_joints(model)
+        c_d, m_d = bodies_com(model, q_distal, joints)
+        c_d_raw, _ = bodies_com(model, q_raw, joints)
+        m_rest = model.mass - m_d
+        c_rest = (model.mass * c_raw - m_d * c_d_raw) / m_rest
+        cut = _cutoffs(c_rest, rate, cutoff)
+        rest = [derivatives(c_rest[:, k], time, cut[k]) for k in range(3)]
+        dist = [_central_rates(c_d[:, k], time) for k in range(3)]
+        target = [tuple((m_rest * r + m_d * d) / model.mass for r, d in zip(rest[k], dist[k])) for k in range(3)]
     c_f = np.stack([t[0] for t in target], axis=1)
     v_f = np.stack([t[1] for t in target], axis=1)
     a_f = np.stack([t[2] for t in target], axis=1)
