@@ -79,8 +79,7 @@ def shank_and_foot_joints(model) -> list[int]:
     out: list[int] = []
     for side in ("right", "left"):
         body = foot_body(model, side)
-        frame = pm.frames[pm.getFrameId(body)]
-        j = frame.parentJoint if hasattr(frame, "parentJoint") else frame.parent
+        j = int(pm.frames[model.body_frame_id(body)].parentJoint)
         while j > 0:
             jm = pm.joints[j]
             if any(model.coordinate_names[i].startswith("knee") for i in range(jm.idx_q, jm.idx_q + jm.nq)):
