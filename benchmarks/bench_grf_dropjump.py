@@ -24,8 +24,9 @@ default estimate against the plates read a few milliseconds earlier or later.
 
 Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cutoff auto`` on DJ1.trc (markers
 low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
-same rows, the same with ``--distal-motion`` (the shanks' and feet's CoM from ``takeoff ik --cutoff none``,
-unfiltered; on OpenSim's IK the row "default, distal raw" takes them from DJ1_ik.mot), the timing sensitivity, a
+same rows, the same with ``--distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the
+cutoff from ``takeoff ik --cutoff none``; on OpenSim's IK the row "default, distal raw" takes it from DJ1_ik.mot),
+the timing sensitivity, a
 per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
@@ -73,6 +74,7 @@ def main(argv=None) -> int:
         return 2
     from takeoff.dynamics import TableFrame, estimate_grf, read_grf_mot
     from takeoff.dynamics.com_filter import com_consistent_kinematics, com_trajectory
+    from takeoff.dynamics.grf_estimation import detect_contact
     from takeoff.dynamics.filtering import opensim_coordinate_filter
     from takeoff.dynamics.grf_files import resample_loads
     from takeoff.kinematics.filtering import derivatives
@@ -135,10 +137,11 @@ def main(argv=None) -> int:
     figs["default_com_cutoff_hz"] = info.cutoff_hz
     figs["default_iterations"] = de.iterations
     figs["default_residual_rms_in_contact"] = de.residual_rms
-    qx, qdx, qddx, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q)
+    qx, qdx, qddx, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q,
+                                                 contact=detect_contact(model, q_f, time))
     dx = estimate_grf(model, qx, qdx, qddx, time, contact=de.contact)
     row("default, distal raw", dx.total_force(), {s: dx.grf[s].force for s in SIDES},
-        "  (shanks + feet CoM unfiltered from DJ1_ik.mot)")
+        "  (in contact, the shanks' + feet's CoM acceleration above the cutoff from DJ1_ik.mot)")
     for fc in (6.0, 8.0, 10.0, 12.0):
         q3, qd3, qdd3, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=fc)
         e3 = estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact)
@@ -242,6 +245,7 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     from takeoff.dynamics import estimate_grf
     from takeoff.dynamics.com_filter import com_consistent_kinematics, com_trajectory
     from takeoff.dynamics.filtering import opensim_coordinate_filter
+    from takeoff.dynamics.grf_estimation import detect_contact
     from takeoff.kinematics.motion import read_motion
 
     time, q = _takeoff_ik(model, DATA / "DJ1.trc", "auto")
@@ -267,7 +271,8 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
         rmse_row(f"  CoM cutoff {fc:.0f} Hz", estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact).total_force())
     # --distal-motion: the shanks' and feet's CoM from the IK of the unfiltered markers, unfiltered
     _, q_none = _takeoff_ik(model, DATA / "DJ1.trc", "none")
-    q4, qd4, qdd4, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q_none)
+    q4, qd4, qdd4, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q_none,
+                                                 contact=detect_contact(model, q_f, time))
     dd = estimate_grf(model, q4, qd4, qdd4, time, contact=de.contact)
     rmse_row("  + --distal-motion", dd.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)

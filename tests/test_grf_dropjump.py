@@ -3,8 +3,9 @@
 Figures (printed by benchmarks/bench_grf_dropjump.py): on OpenSim's IK (DJ1_ik.mot) the takeoff default gives
 17.1 % BW vertical RMSE over the whole contact (the best zero-phase linear filter of this kinematics, fitted to the
 plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik --cutoff auto`` of DJ1.trc, then
-the default estimate) gives 13.5 % (7.8 % after the landing impact), and 11.2 % with ``takeoff id
---distal-motion`` (the shanks' and feet's CoM from the IK of the unfiltered markers). Target 10 % NOT reached.
+the default estimate) gives 13.5 % (7.8 % after the landing impact), and 11.0 % with ``takeoff id
+--distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the cutoff from the IK of the
+unfiltered markers). Target 10 % NOT reached.
 The asserted bounds guard those figures against regressions.
 """
 from __future__ import annotations
@@ -121,9 +122,9 @@ def test_own_chain_from_markers_vs_plates(dj, dropjump, tmp_path):
 
 @requires_opensim
 def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
-    """takeoff id --estimate-grf --distal-motion (the shanks' and feet's CoM from the IK of the unfiltered
-    markers): measured 11.2 % BW vertical against 13.5 % without it (benchmarks/bench_grf_dropjump.py); X gets
-    worse (10.7 -> 12.0 %), which the bound on X records. Bad input: other frames, no estimate."""
+    """takeoff id --estimate-grf --distal-motion (in contact, the shanks' and feet's CoM acceleration above the
+    cutoff from the IK of the unfiltered markers): measured 11.0 % BW vertical against 13.5 % without it, X 11.0
+    against 10.7 % (benchmarks/bench_grf_dropjump.py). Bad input: other frames, no estimate."""
     import json
 
     from cli import main as takeoff_main
@@ -147,7 +148,7 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert s["distal_motion"] == str(q_raw)
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}")
     assert figs["distal"][1] < 12.0 and figs["distal"][1] < figs["default"][1] - 1.5
-    assert figs["distal"][0] < 13.0 and figs["distal"][2] < 7.5
+    assert figs["distal"][0] < 11.8 and figs["distal"][2] < 7.5
     # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
     table = read_storage(q_raw)
     short = tmp_path / "short.mot"

@@ -150,10 +150,11 @@ def test_com_consistent_kinematics_makes_the_grf_follow_the_filtered_com():
 
 
 def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
-    """q_distal: the CoM acceleration is the rest of the body's, low-passed, plus the shanks' and feet's of
-    q_distal by central differences, mass-weighted (default model: the bodies below each knee); a q_distal of
-    other shape or with unsolved frames is refused; a model without knees is a ModelError."""
-    from takeoff.dynamics.com_filter import (_central_rates, bodies_com, com_consistent_kinematics,
+    """q_distal: in contact frames the CoM acceleration gets (m_distal / m) (a_distal by central differences -
+    a_distal low-passed at the same cutoff) added, the shanks' and feet's (default model: the bodies below each
+    knee); elsewhere, and in positions and velocities, nothing changes. Refused: a q_distal of other shape or
+    with unsolved frames, no contact; a model without knees is a ModelError."""
+    from takeoff.dynamics.com_filter import (_central_acceleration, bodies_com, com_consistent_kinematics,
                                              com_trajectory, shank_and_foot_joints)
     from takeoff.errors import ModelError
     from takeoff.kinematics.filtering import derivatives
@@ -171,25 +172,32 @@ def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
     rng = np.random.default_rng(1)
     q_raw = q + rng.normal(scale=1e-3, size=q.shape)
     q_dist = q + rng.normal(scale=1e-4, size=q.shape)
-    q2, qd2, qdd2, info = com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=6.0, q_distal=q_dist)
+    contact = np.zeros((80, 2), bool)
+    contact[20:60, 0] = True
+    contact[30:70, 1] = True
+    plain = com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=6.0)
+    q2, qd2, qdd2, info = com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=6.0, q_distal=q_dist,
+                                                    contact=contact)
     c_d, m_d = bodies_com(model, q_dist, joints)
     assert 0.03 * model.mass < m_d < 0.3 * model.mass
-    c_all, _, _ = com_trajectory(model, q_raw)
-    c_d_raw, _ = bodies_com(model, q_raw, joints)
-    c_rest = (model.mass * c_all - m_d * c_d_raw) / (model.mass - m_d)
-    a_rest = np.stack([derivatives(c_rest[:, k], t, 6.0)[2] for k in range(3)], axis=1)
-    a_d = np.stack([_central_rates(c_d[:, k], t)[2] for k in range(3)], axis=1)
-    target = ((model.mass - m_d) * a_rest + m_d * a_d) / model.mass
+    high = np.stack([_central_acceleration(c_d[:, k], t) - derivatives(c_d[:, k], t, 6.0)[2] for k in range(3)],
+                    axis=1)
+    _, _, a_plain = com_trajectory(model, *plain[:3])
     _, _, a2 = com_trajectory(model, q2, qd2, qdd2)
-    np.testing.assert_allclose(a2, target, atol=1e-8)
-    plain = com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=6.0)[2]
-    assert not np.allclose(qdd2, plain)                                   # the option changes something
+    on = contact.any(axis=1)
+    np.testing.assert_allclose(a2[on], a_plain[on] + m_d / model.mass * high[on], atol=1e-8)
+    np.testing.assert_allclose(a2[~on], a_plain[~on], atol=1e-8)
+    np.testing.assert_allclose(q2, plain[0], atol=1e-12)
+    np.testing.assert_allclose(qd2, plain[1], atol=1e-12)
+    assert np.abs(high[on]).max() > 1e-3                                  # the option changes something
     with pytest.raises(InputError, match="shape"):
-        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=q_dist[:10])
+        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=q_dist[:10], contact=contact)
+    with pytest.raises(InputError, match="contact"):
+        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=q_dist)
     gap = q_dist.copy()
     gap[5] = np.nan
     with pytest.raises(InputError, match="not solved"):
-        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=gap)
+        com_consistent_kinematics(model, q_raw, q, qd, qdd, t, q_distal=gap, contact=contact)
 
 
 def test_table_centre_of_pressure_balances_the_pitch_moment():

@@ -39,8 +39,8 @@ def register(subparsers) -> None:
                         "Winter's residual analysis per axis, the default; 'off' = CoM of the filtered angles)")
     p.add_argument("--distal-motion", metavar="Q_RAW.mot",
                    help="GRF estimation from lab markers: the IK of the unfiltered markers (takeoff ik --cutoff "
-                        "none; same frames as --motion). The shanks' and feet's CoM is taken from it unfiltered, the "
-                        "rest of the body's from --motion at --com-cutoff. Not for video keypoints")
+                        "none; same frames as --motion). While a foot is on the ground, the shanks' and feet's CoM "
+                        "acceleration above --com-cutoff is taken from it (the impact). Not for video keypoints")
     p.add_argument("--release-time", type=float, help="GRF = 0 from this time on (s; default: detected)")
     p.add_argument("--table-inclination", type=float, default=0.0,
                    help="table inclination in degrees (positive: descending in +X); gravity is rotated by it")
@@ -140,7 +140,7 @@ def run_id(args) -> int:
                 raise InputError(f"--com-cutoff {args.com_cutoff!r}: expected a number (Hz), auto or off") from None
             try:
                 q_e, qd_e, qdd_e, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=cut,
-                                                                   q_distal=q_distal)
+                                                                   q_distal=q_distal, contact=contact)
             except InputError as exc:
                 if q_distal is None or exc.path is not None:
                     raise

@@ -106,16 +106,41 @@ def bodies_com(model, q, joints) -> tuple[np.ndarray, float]:
     return c, float(masses.sum())
 
 
-def _central_rates(x, time):
-    """(x, dx/dt, d2x/dt2) of the samples x (n,) on a uniform time (n,) s by 3-point central differences (the
-    end frames copy their neighbour's rates): the most local estimate, so a kink (touchdown) stays within one
-    frame either side, where an interpolating spline through it rings over several."""
+def _central_acceleration(x, time):
+    """d2x/dt2 (n,) of the samples x (n,) on a uniform time (n,) s by the 3-point central difference (the end
+    frames copy their neighbour's): the most local estimate, so a kink (touchdown) stays within one frame either
+    side, where an interpolating spline through it rings over several."""
     dt = float(np.mean(np.diff(time)))
-    v = np.gradient(x, dt)
     a = np.full_like(x, np.nan)
     a[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt ** 2
     a[0], a[-1] = a[1], a[-2]
-    return x, v, a
+    return a
+
+
+def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
+    """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the shanks' and feet's
+    content above ``cut`` (Hz per axis) added to the acceleration in contact frames (com_consistent_kinematics)."""
+    from takeoff.kinematics.filtering import derivatives
+
+    q_distal = np.asarray(q_distal, dtype=float)
+    if q_distal.shape != q_raw.shape:
+        raise InputError(f"q_distal shape {q_distal.shape} differs from q {q_raw.shape}")
+    if contact is None:
+        raise InputError("q_distal needs the contact frames (contact=...)")
+    on = np.asarray(contact, dtype=bool)
+    on = on.any(axis=1) if on.ndim == 2 else on
+    if on.shape != (q_raw.shape[0],):
+        raise InputError(f"contact has {on.shape[0]} frames, the motion {q_raw.shape[0]}")
+    bad = np.flatnonzero(~np.isfinite(q_distal).all(axis=1) & np.isfinite(q_raw).all(axis=1))
+    if bad.size:
+        raise InputError(f"q_distal has {bad.size} frame(s) not solved (first at t = {time[bad[0]]:g} s); the "
+                         "unfiltered shank and foot CoM needs every frame the motion has")
+    c_d, m_d = bodies_com(model, q_distal, shank_and_foot_joints(model))
+    out = []
+    for k in range(3):
+        high = _central_acceleration(c_d[:, k], time) - derivatives(c_d[:, k], time, cut[k])[2]
+        out.append((target[k][0], target[k][1], target[k][2] + np.where(on, m_d / model.mass * high, 0.0)))
+    return out
 
 
 def _cutoffs(c_raw, rate, cutoff):
@@ -129,20 +154,23 @@ def _cutoffs(c_raw, rate, cutoff):
     return tuple(float(x) for x in arr)
 
 
-def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_distal=None):
+def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_distal=None, contact=None):
     """Shift the root translations of (q, qd, qdd) so that the model CoM follows the CoM of ``q_raw``
     low-passed at ``cutoff`` (Hz: a number, three numbers for x, y, z, or 'auto' = Winter's residual analysis
     per axis). q_raw: (n, nq) unfiltered (or lightly filtered) coordinates; q, qd, qdd: the filtered ones used
     for the joint angles. Returns (q, qd, qdd, ComFilterInfo) - new arrays, inputs unchanged.
 
-    q_distal: (n, nq) coordinates from IK of the unfiltered lab markers, or None. Given, the shanks and feet
-    (``shank_and_foot_joints``) enter the CoM from q_distal unfiltered (central differences)
-    and only the rest of the body from q_raw low-passed (the cutoff, 'auto' included, is then that of the rest's
-    CoM). The feet and shanks stop within a frame or two at touchdown and their markers sit on bone; the other
-    segments' markers sit on soft tissue that rings after the impact. Measured on the drop jump
-    (benchmarks/bench_grf_dropjump.py), takeoff's IK of the markers: vertical GRF RMSE over the landing impact 30 ->
-    22 % BW, whole contact 13.5 -> 11.2 %, but anterior-posterior 10.7 -> 12.0 %; on OpenSim's IK of the same
-    markers no gain (17.1 -> 17.4 %). Hence an option, not the default. Meant for lab markers: the noise of video
+    q_distal: (n, nq) coordinates from IK of the unfiltered lab markers, with contact: (n,) or (n, 2) bool, the
+    frames a foot is on the ground. Given, the CoM acceleration gets back, in contact frames, what the low-pass
+    took from the shanks' and feet's (``shank_and_foot_joints``): (m_distal / m) (a_distal - a_distal low-passed
+    at the same cutoff), a_distal of q_distal by central differences. The floor stops the feet and shanks within
+    a frame or two at touchdown and their markers sit on bone, so that content is the impact; the other segments'
+    markers sit on soft tissue that rings after it. In the air the whole body's CoM acceleration is gravity, so
+    the distal content there is cancelled by the rest of the body and is left out. Positions and velocities stay
+    those of the low-passed CoM (the root translations' velocity does not enter the dynamics). Measured on the
+    drop jump (benchmarks/bench_grf_dropjump.py), takeoff's IK of the markers: vertical GRF RMSE over the
+    landing impact 30 -> 21 % BW, whole contact 13.5 -> 11.0 %, anterior-posterior 10.7 -> 11.0 %; on OpenSim's IK
+    of the same markers no gain. Hence an option, not the default. Meant for lab markers: the noise of video
     keypoints would pass into the GRF unfiltered."""
     from takeoff.kinematics.filtering import derivatives, sample_rate
 
@@ -152,26 +180,10 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     idx = root_translation_indices(model)
     c_raw, _, _ = com_trajectory(model, q_raw)
     rate = sample_rate(np.asarray(time, dtype=float))
-    if q_distal is None:
-        cut = _cutoffs(c_raw, rate, cutoff)
-        target = [derivatives(c_raw[:, k], time, cut[k]) for k in range(3)]
-    else:
-        q_distal = np.asarray(q_distal, dtype=float)
-        if q_distal.shape != q_raw.shape:
-            raise InputError(f"q_distal shape {q_distal.shape} differs from q {q_raw.shape}")
-        bad = np.flatnonzero(~np.isfinite(q_distal).all(axis=1) & np.isfinite(q_raw).all(axis=1))
-        if bad.size:
-            raise InputError(f"q_distal has {bad.size} frame(s) not solved (first at t = {time[bad[0]]:g} s); the "
-                             "unfiltered shank and foot CoM needs every frame the motion has")
-        joints = shank_and_foot_joints(model)
-        c_d, m_d = bodies_com(model, q_distal, joints)
-        c_d_raw, _ = bodies_com(model, q_raw, joints)
-        m_rest = model.mass - m_d
-        c_rest = (model.mass * c_raw - m_d * c_d_raw) / m_rest
-        cut = _cutoffs(c_rest, rate, cutoff)
-        rest = [derivatives(c_rest[:, k], time, cut[k]) for k in range(3)]
-        dist = [_central_rates(c_d[:, k], time) for k in range(3)]
-        target = [tuple((m_rest * r + m_d * d) / model.mass for r, d in zip(rest[k], dist[k])) for k in range(3)]
+    cut = _cutoffs(c_raw, rate, cutoff)
+    target = [derivatives(c_raw[:, k], time, cut[k]) for k in range(3)]
+    if q_distal is not None:
+        target = _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target)
     c_f = np.stack([t[0] for t in target], axis=1)
     v_f = np.stack([t[1] for t in target], axis=1)
     a_f = np.stack([t[2] for t in target], axis=1)
