@@ -26,8 +26,8 @@ Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cut
 low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
 same rows, the same with ``--distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the
 cutoff from ``takeoff ik --cutoff none``; on OpenSim's IK the row "default, distal raw" takes it from DJ1_ik.mot),
-the timing sensitivity, a
-per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
+the timing sensitivity, a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing
+(2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
 
@@ -205,12 +205,21 @@ IMPACT = (1.45, 1.54)
 PUSH = (1.55, 2.04)
 RELEASE = (2.05, 2.14)
 LANDING2 = (2.57, 2.64)
+PHASES = (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))
+
+
+def _lowpassed(x, time, fc):
+    """x (n,) low-passed at fc Hz (4th-order zero-lag Butterworth) on the uniform ``time`` (n,) s."""
+    from scipy.signal import butter, filtfilt
+
+    b, a = butter(4, fc / (0.5 / float(np.diff(time).mean())), "low")
+    return filtfilt(b, a, x)
 
 
 def _by_phase(vertical, meas_vertical, time, bw) -> dict:
     """Vertical RMSE % BW and share of the squared error in the impact, push and release windows."""
     phases = {}
-    for name, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE)):
+    for name, (a, b) in PHASES:
         m = (time >= a - 1e-9) & (time <= b + 1e-9)
         e = vertical[m] - meas_vertical[m]
         phases[name] = {"rmse_bw_pct": float(100 * np.sqrt(np.mean(e ** 2)) / bw),
@@ -240,8 +249,6 @@ def _takeoff_ik(model, trc: Path, cutoff: str):
 def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     """takeoff ik --cutoff auto of DJ1.trc, then the default estimate (and the CoM cutoff rows), the timing
     sensitivity, a breakdown by phase, and the two impact diagnostics (see the module docstring)."""
-    from scipy.signal import butter, filtfilt
-
     from takeoff.dynamics import estimate_grf
     from takeoff.dynamics.com_filter import com_consistent_kinematics, com_trajectory
     from takeoff.dynamics.filtering import opensim_coordinate_filter
@@ -269,7 +276,7 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     for fc in (6.0, 8.0, 10.0):
         q3, qd3, qdd3, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=fc)
         rmse_row(f"  CoM cutoff {fc:.0f} Hz", estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact).total_force())
-    # --distal-motion: the shanks' and feet's CoM from the IK of the unfiltered markers, unfiltered
+    # --distal-motion: in contact, the shanks' and feet's CoM acceleration above the cutoff from the raw-marker IK
     _, q_none = _takeoff_ik(model, DATA / "DJ1.trc", "none")
     q4, qd4, qdd4, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q_none,
                                                  contact=detect_contact(model, q_f, time))
@@ -284,16 +291,15 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
         phases = out[f"{label}_by_phase"]
         print(f"  {label}, vertical by phase: " + ", ".join(
             f"{n} {a:.2f}-{b:.2f} s {phases[n]['rmse_bw_pct']:.1f} % BW ({100 * phases[n]['share_of_squared_error']:.0f} % "
-            f"of the squared error)" for n, (a, b) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))))
+            f"of the squared error)" for n, (a, b) in PHASES))
     sl = out["second_landing_vertical_bw_pct"]
     print(f"  second landing {LANDING2[0]:.2f}-{LANDING2[1]:.2f} s (the record ends 40 ms later, so both suffer the "
           f"filter's end effects): vertical default {sl['default']:.1f}, --distal-motion {sl['distal']:.1f} % BW")
     # the bandwidth floor by phase: the plates' own force low-passed at the vertical CoM cutoff the default chose
     fc_y = float(info.cutoff_hz[1])
-    b, a = butter(4, fc_y / (0.5 / float(np.diff(time).mean())), "low")
-    plates_lp = filtfilt(b, a, meas_total[:, 1])
+    plates_lp = _lowpassed(meas_total[:, 1], time, fc_y)
     floor = {}
-    for name, (lo, hi) in (("impact", IMPACT), ("push", PUSH), ("release", RELEASE), ("whole", WHOLE)):
+    for name, (lo, hi) in PHASES + (("whole", WHOLE),):
         m = (time >= lo - 1e-9) & (time <= hi + 1e-9)
         floor[name] = float(100 * np.sqrt(np.mean((plates_lp[m] - meas_total[m, 1]) ** 2)) / bw)
     out["plates_low_passed_at_default_cutoff_by_phase_bw_pct"] = {"cutoff_hz": fc_y, **floor}
@@ -319,8 +325,7 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
           f"{IMPACT[0]:.2f}-{IMPACT[1]:.2f} s: " + "; ".join(f"{k} {v:.1f} % BW" for k, v in raw.items()))
     lp = {}
     for fc in (8.0, 10.0, 12.0, 15.0):
-        b, a = butter(4, fc / (0.5 / float(np.diff(time).mean())), "low")
-        f = filtfilt(b, a, meas_total[:, 1])
+        f = _lowpassed(meas_total[:, 1], time, fc)
         lp[fc] = float(100 * _rmse(f, meas_total[:, 1], masks["whole"]) / bw)
     out["plates_low_passed_whole_bw_pct"] = lp
     print("the plates' own vertical force low-passed vs the plates, whole contact: "
