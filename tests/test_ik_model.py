@@ -156,3 +156,24 @@ def test_cli_ik_on_triangulated_keypoints(model, demo_points, tmp_path, capsys):
     assert "overwrite" in capsys.readouterr().err
     assert cli.main(["ik", "--model", "default", "--markers", str(trc), "--out", str(tmp_path / "y.mot"),
                      "--cutoff", "fast"]) == 1
+
+
+def test_full_turn_shoulder_ranges_do_not_trap_the_ik(dropjump_model):
+    """OpenSim's shoulders span -180..180 deg (clamped): no joint limit but an angle's span. An arm swung on past
+    overhead takes arm_flex across 180 deg; bounded there, IK stuck in a wrong pose (a real drop jump: all three
+    shoulder angles at the bound for 0.2 s, the arm's CoM 41 mm off). Now the markers are followed exactly."""
+    from takeoff.kinematics.ik import full_turn_coordinates
+
+    model = dropjump_model
+    arms = {c for c, f in zip(model.coordinate_names, full_turn_coordinates(model)) if f and c.startswith("arm_")}
+    assert arms == {f"{b}_{s}" for b in ("arm_flex", "arm_add", "arm_rot") for s in "rl"}
+    q = np.tile(model.default_q, (10, 1))
+    j = model.coordinate_index("arm_flex_r")
+    q[:, j] = np.linspace(2.8, 3.6, 10)                 # 160 -> 206 deg: up and on towards the back
+    q[:, model.coordinate_index("elbow_flex_r")] = 0.4
+    names = list(model.markers)
+    data = model.create_data()
+    pts = np.stack([site_positions(model, data, qi, names) for qi in q])
+    res = inverse_kinematics(model, pts, names, q0=q[0])
+    assert res.solved.all() and np.max(res.rmse) < 1e-4
+    np.testing.assert_allclose(res.q[:, j], q[:, j], atol=1e-3)   # continuous through 180 deg, not wrapped

@@ -175,6 +175,20 @@ def clamped_coordinates(model) -> np.ndarray:
     return ~root_coordinates(model.pin_model)
 
 
+def full_turn_coordinates(model) -> np.ndarray:
+    """(nq,) bool: rotational coordinates whose range spans a full turn (e.g. OpenSim's shoulders, -180..180 deg).
+    Such a range is no joint limit but the span of an angle: IK leaves them unbounded. Clamped at +-180 deg, a
+    shoulder whose Euler angles cross it while the arm swings back sticks at the bound in a wrong pose (measured
+    on a drop jump with an arm swing: all three shoulder angles at +-180 deg for 0.2 s, the arm's CoM 41 mm off)."""
+    from takeoff.kinematics.motion import rotational_mask
+
+    rng = getattr(model, "coordinate_ranges", None)
+    if rng is None:
+        return np.zeros(len(model.coordinate_names), dtype=bool)
+    rng = np.asarray(rng, dtype=float).reshape(-1, 2)
+    return rotational_mask(model) & (rng[:, 1] - rng[:, 0] >= 2 * np.pi - 1e-6)
+
+
 def ik_problem(model, names, bounds: bool = True, skeleton: str | None = None) -> IKProblem:
     """Match measured point ``names`` to the model's markers / keypoint sites (see ``_model_point_table``).
     Raises ModelError when none match and InputError for duplicate names; names the model lacks are listed in
@@ -199,7 +213,7 @@ def ik_problem(model, names, bounds: bool = True, skeleton: str | None = None) -
     lower, upper = np.full(nq, -np.inf), np.full(nq, np.inf)
     if bounds and getattr(model, "coordinate_ranges", None) is not None:
         rng = np.asarray(model.coordinate_ranges, dtype=float).reshape(nq, 2)
-        clamp = clamped_coordinates(model)
+        clamp = clamped_coordinates(model) & ~full_turn_coordinates(model)
         lower[clamp], upper[clamp] = rng[clamp, 0], rng[clamp, 1]
     free = np.ones(nq, dtype=bool)
     from takeoff.kinematics.motion import _locked_names
@@ -278,6 +292,20 @@ def inverse_kinematics(model, points: np.ndarray, names, weights: np.ndarray | N
         Q[i], iters[i], solved[i], conv[i] = sol.q, sol.iterations, True, sol.converged
         history = (history + [(i, sol.q)])[-2:]
     seconds = _time.perf_counter() - t0
+    err, rmse, mx, at_b = solution_figures(solver, prob, Q, P, present, solved)
+    notes = []
+    if (~solved).any():
+        notes.append(f"{int((~solved).sum())} frames have fewer than {min_points} points present and were "
+                     "not solved (NaN)")
+    return IKResult(prob.coordinate_names, prob.points.names, Q, err, rmse, mx, iters, solved, at_b, seconds,
+                    prob.unused_names, notes, conv)
+
+
+def solution_figures(solver: IKSolver, prob: IKProblem, Q, P, present, solved):
+    """Figures of an IK solution Q (n, nq) for the measured points P (n, k, 3) m (``present`` (n, k) bool) over
+    the ``solved`` (n,) frames: marker error (n, k) m (NaN where absent), its RMS and max per frame (n,) and the
+    free coordinates at a bound (n, nq) bool."""
+    n = Q.shape[0]
     err = np.full(P.shape[:2], np.nan)
     for i in np.flatnonzero(solved):
         d = np.linalg.norm(solver.kin.positions(Q[i]) - P[i], axis=1)
@@ -287,15 +315,10 @@ def inverse_kinematics(model, points: np.ndarray, names, weights: np.ndarray | N
     rmse[solved] = np.sqrt(np.nanmean(err[solved] ** 2, axis=1))
     mx[solved] = np.nanmax(err[solved], axis=1)
     tol = 1e-6
-    at_b = np.zeros((n, nq), dtype=bool)
+    at_b = np.zeros(Q.shape, dtype=bool)
     at_b[solved] = prob.free & (np.isfinite(prob.lower) & (Q[solved] <= prob.lower + tol) |
                                 np.isfinite(prob.upper) & (Q[solved] >= prob.upper - tol))
-    notes = []
-    if (~solved).any():
-        notes.append(f"{int((~solved).sum())} frames have fewer than {min_points} points present and were "
-                     "not solved (NaN)")
-    return IKResult(prob.coordinate_names, prob.points.names, Q, err, rmse, mx, iters, solved, at_b, seconds,
-                    prob.unused_names, notes, conv)
+    return err, rmse, mx, at_b
 
 
 def _initial_pose(solver: IKSolver, target, w, q_default, up, coordinate_names=()) -> np.ndarray:
