@@ -26,7 +26,8 @@ Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cut
 low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
 same rows, the same with ``--distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the
 cutoff from ``takeoff ik --cutoff none``; on OpenSim's IK the row "default, distal raw" takes it from DJ1_ik.mot),
-the timing sensitivity, a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing
+both again with the two IKs run trunk first (``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``:
+the arms fitted after the rest of the body, the acromion markers out of the trunk's fit), the timing sensitivity, a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing
 (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
@@ -205,6 +206,7 @@ IMPACT = (1.45, 1.54)
 PUSH = (1.55, 2.04)
 RELEASE = (2.05, 2.14)
 LANDING2 = (2.57, 2.64)
+TRUNK_FIRST = ("--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder")   # acromion markers
 PHASES = (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))
 
 
@@ -230,8 +232,8 @@ def _by_phase(vertical, meas_vertical, time, bw) -> dict:
     return phases
 
 
-def _takeoff_ik(model, trc: Path, cutoff: str):
-    """takeoff ik of ``trc`` (CLI, markers low-passed at ``cutoff``) -> (time, q)."""
+def _takeoff_ik(model, trc: Path, cutoff: str, extra=()):
+    """takeoff ik of ``trc`` (CLI, markers low-passed at ``cutoff``, ``extra`` options) -> (time, q)."""
     import tempfile
 
     from cli import main as takeoff_main
@@ -242,7 +244,7 @@ def _takeoff_ik(model, trc: Path, cutoff: str):
         mj = save_model(model, Path(tmp) / "m.json")
         ik = Path(tmp) / f"{trc.stem}_ik.mot"
         takeoff_main(["ik", "--model", str(mj), "--markers", str(trc), "--out", str(ik), "--cutoff", cutoff,
-                      "--quiet"])
+                      "--quiet", *extra])
         return read_motion(ik, model)
 
 
@@ -282,9 +284,22 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
                                                  contact=detect_contact(model, q_f, time))
     dd = estimate_grf(model, q4, qd4, qdd4, time, contact=de.contact)
     rmse_row("  + --distal-motion", dd.total_force())
+    # takeoff ik --arms-after-trunk --shoulder-blade-markers (both IKs), then the default and --distal-motion
+    _, q_tf = _takeoff_ik(model, DATA / "DJ1.trc", "auto", TRUNK_FIRST)
+    _, q_tf_none = _takeoff_ik(model, DATA / "DJ1.trc", "none", TRUNK_FIRST)
+    q_tf_f, qd5, qdd5 = opensim_coordinate_filter(q_tf, time, 12.0)
+    q5, qd5, qdd5, _ = com_consistent_kinematics(model, q_tf, q_tf_f, qd5, qdd5, time, cutoff="auto")
+    on_tf = detect_contact(model, q_tf_f, time)
+    te = estimate_grf(model, q5, qd5, qdd5, time, contact=on_tf)
+    print("takeoff ik " + " ".join(TRUNK_FIRST) + ":")
+    rmse_row("  + default", te.total_force())
+    q6, qd6, qdd6, _ = com_consistent_kinematics(model, q_tf, q_tf_f, *opensim_coordinate_filter(q_tf, time, 12.0)[1:],
+                                                 time, cutoff="auto", q_distal=q_tf_none, contact=on_tf)
+    td = estimate_grf(model, q6, qd6, qdd6, time, contact=on_tf)
+    rmse_row("  + --distal-motion", td.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)
     out["second_landing_vertical_bw_pct"] = {}
-    for label, est in (("default", de), ("distal", dd)):
+    for label, est in (("default", de), ("distal", dd), ("trunk-first", te), ("trunk-first distal", td)):
         out[f"{label}_by_phase"] = _by_phase(est.total_force()[:, 1], meas_total[:, 1], time, bw)
         out["second_landing_vertical_bw_pct"][label] = float(
             100 * np.sqrt(np.mean((est.total_force()[second, 1] - meas_total[second, 1]) ** 2)) / bw)
@@ -294,7 +309,8 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
             f"of the squared error)" for n, (a, b) in PHASES))
     sl = out["second_landing_vertical_bw_pct"]
     print(f"  second landing {LANDING2[0]:.2f}-{LANDING2[1]:.2f} s (the record ends 40 ms later, so both suffer the "
-          f"filter's end effects): vertical default {sl['default']:.1f}, --distal-motion {sl['distal']:.1f} % BW")
+          f"filter's end effects): vertical default {sl['default']:.1f}, --distal-motion {sl['distal']:.1f}, "
+          f"trunk-first {sl['trunk-first']:.1f}, trunk-first with --distal-motion {sl['trunk-first distal']:.1f} % BW")
     # the bandwidth floor by phase: the plates' own force low-passed at the vertical CoM cutoff the default chose
     fc_y = float(info.cutoff_hz[1])
     plates_lp = _lowpassed(meas_total[:, 1], time, fc_y)

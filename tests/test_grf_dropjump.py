@@ -5,7 +5,9 @@ Figures (printed by benchmarks/bench_grf_dropjump.py): on OpenSim's IK (DJ1_ik.m
 plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik --cutoff auto`` of DJ1.trc, then
 the default estimate) gives 13.5 % (7.8 % after the landing impact), and 11.0 % with ``takeoff id
 --distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the cutoff from the IK of the
-unfiltered markers). Target 10 % NOT reached.
+unfiltered markers), 9.9 % with both IKs run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers
+R_Shoulder,L_Shoulder). On five more drop jumps of the subject (benchmarks/bench_grf_dropjump_trials.py; not in
+../shared) that chain gives 10.5-17.3 %: the 10 % target is not reached on unseen jumps.
 The asserted bounds guard those figures against regressions.
 """
 from __future__ import annotations
@@ -124,7 +126,9 @@ def test_own_chain_from_markers_vs_plates(dj, dropjump, tmp_path):
 def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     """takeoff id --estimate-grf --distal-motion (in contact, the shanks' and feet's CoM acceleration above the
     cutoff from the IK of the unfiltered markers): measured 11.0 % BW vertical against 13.5 % without it, X 11.0
-    against 10.7 % (benchmarks/bench_grf_dropjump.py). Bad input: other frames, no estimate."""
+    against 10.7 % (benchmarks/bench_grf_dropjump.py); with both IKs run trunk first (takeoff ik --arms-after-trunk
+    --shoulder-blade-markers R_Shoulder,L_Shoulder) 9.9 % vertical, X 11.8, Z 5.3. Bad input: other frames, no
+    estimate."""
     import json
 
     from cli import main as takeoff_main
@@ -134,21 +138,29 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     model = dj[0]
     mj = save_model(model, tmp_path / "m.json")
     q_auto, q_raw = tmp_path / "q_auto.mot", tmp_path / "q_raw.mot"
-    for out, cutoff in ((q_auto, "auto"), (q_raw, "none")):
+    tf_auto, tf_raw = tmp_path / "tf_auto.mot", tmp_path / "tf_raw.mot"
+    trunk_first = ["--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder"]
+    for out, cutoff, opts in ((q_auto, "auto", []), (q_raw, "none", []), (tf_auto, "auto", trunk_first),
+                              (tf_raw, "none", trunk_first)):
         assert takeoff_main(["ik", "--model", str(mj), "--markers", str(dropjump / "DJ1.trc"), "--out", str(out),
-                             "--cutoff", cutoff, "--quiet"]) == 0
+                             "--cutoff", cutoff, "--quiet"] + opts) == 0
     figs = {}
-    for label, extra in (("default", []), ("distal", ["--distal-motion", str(q_raw)])):
+    for label, motion, extra in (("default", q_auto, []), ("distal", q_auto, ["--distal-motion", str(q_raw)]),
+                                 ("trunk_first", tf_auto, ["--distal-motion", str(tf_raw)])):
         summ = tmp_path / f"{label}.json"
-        assert takeoff_main(["id", "--model", str(mj), "--motion", str(q_auto), "--grf", str(dropjump / "DJ1_grf.mot"),
+        assert takeoff_main(["id", "--model", str(mj), "--motion", str(motion), "--grf", str(dropjump / "DJ1_grf.mot"),
                              "--estimate-grf", "iterative", "--compare-window", str(WHOLE[0]), str(WHOLE[1]),
                              "--out", str(tmp_path / f"{label}.sto"), "--summary-json", str(summ)] + extra) == 0
         s = json.loads(summ.read_text())
         figs[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
-    assert s["distal_motion"] == str(q_raw)
-    print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}")
+    assert s["distal_motion"] == str(tf_raw)
+    print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
+          f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
     assert figs["distal"][1] < 12.0 and figs["distal"][1] < figs["default"][1] - 1.5
     assert figs["distal"][0] < 11.8 and figs["distal"][2] < 7.5
+    # the arms fitted after the trunk (acromion markers out of the trunk's fit): measured 9.9 / 11.8 / 5.3
+    assert figs["trunk_first"][1] < 10.3 and figs["trunk_first"][1] < figs["distal"][1] - 0.6
+    assert figs["trunk_first"][0] < 12.5 and figs["trunk_first"][2] < 6.0
     # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
     table = read_storage(q_raw)
     short = tmp_path / "short.mot"

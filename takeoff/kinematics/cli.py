@@ -30,6 +30,12 @@ def register(subparsers) -> None:
                    help="fill gaps up to this long (s) by cubic spline; longer ones stay missing (default 0.1)")
     p.add_argument("--start", type=float, default=None, help="first time (s) to solve")
     p.add_argument("--end", type=float, default=None, help="last time (s) to solve")
+    p.add_argument("--arms-after-trunk", action="store_true",
+                   help="lab markers: fit the arms after the rest of the body, so that their markers do not move the "
+                        "trunk (the model's shoulder is fixed in the torso, the real one rides on the shoulder blade)")
+    p.add_argument("--shoulder-blade-markers", default="", metavar="NAMES",
+                   help="with --arms-after-trunk: comma-separated markers on the model's torso that move with the "
+                        "shoulder blade (acromion markers), left out of the trunk's fit")
     p.add_argument("--no-bounds", action="store_true", help="ignore the coordinate ranges")
     p.add_argument("--degrees", action="store_true", help="write rotational coordinates in degrees")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -63,7 +69,7 @@ def run_ik(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from takeoff.errors import InputError, TakeoffError
+    from takeoff.errors import InputError, ModelError, TakeoffError
     from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
     from takeoff.kinematics.filtering import lowpass, optimal_cutoff, sample_rate
     from takeoff.kinematics.gapfill import fill_gaps
@@ -75,6 +81,9 @@ def run_ik(args: argparse.Namespace) -> int:
     for out in (args.out, args.summary_json, args.marker_errors):
         if out is not None:
             refuse_to_overwrite_input(out, inputs)
+    blade = [m.strip() for m in args.shoulder_blade_markers.split(",") if m.strip()]
+    if blade and not args.arms_after_trunk:
+        raise InputError("--shoulder-blade-markers needs --arms-after-trunk")
     md = read_trc(args.markers)
     keep = np.ones(len(md.time), dtype=bool)
     if args.start is not None:
@@ -115,6 +124,16 @@ def run_ik(args: argparse.Namespace) -> int:
         if exc.path is not None:
             raise
         raise type(exc)(exc.message, args.markers) from None   # name the markers file the points came from
+    if args.arms_after_trunk:
+        from takeoff.kinematics.trunk_first import refit_arms_after_trunk
+
+        try:
+            res = refit_arms_after_trunk(model, res, pts, md.names, shoulder_blade_markers=blade,
+                                         bounds=not args.no_bounds, skeleton=args.skeleton)
+        except ModelError as exc:
+            raise ModelError(exc.message, exc.path or args.model) from None
+        except InputError as exc:
+            raise InputError(exc.message, args.markers) from None
     header = {"takeoff_ik_mean_rmse_m": f"{float(np.nanmean(res.rmse)):.6g}",
               "cutoff_hz": "none" if cutoff is None else f"{cutoff:.4g}"}
     write_model_motion(args.out, time, res.q, model, in_degrees=args.degrees, extra_header=header)
@@ -124,7 +143,8 @@ def run_ik(args: argparse.Namespace) -> int:
     summary = res.summary()
     summary.update({"markers_file": str(args.markers), "model": str(args.model), "time_range_s":
                     [float(time[0]), float(time[-1])], "rate_hz": rate, "cutoff_hz": cutoff,
-                    "gap_fill": gaps.summary(), "rmse_per_frame_m": [None if np.isnan(v) else float(v)
+                    "gap_fill": gaps.summary(), "arms_after_trunk": bool(args.arms_after_trunk),
+                    "shoulder_blade_markers": blade, "rmse_per_frame_m": [None if np.isnan(v) else float(v)
                                                                      for v in res.rmse]})
     if args.summary_json:
         atomic_write_text(args.summary_json, json.dumps(summary, indent=2))

@@ -1,0 +1,130 @@
+"""GRF from kinematics alone on other drop jumps of the drop-jump subject: a held-out check of the CLI chains
+whose figures were measured on DJ1 (benchmarks/bench_grf_dropjump.py).
+
+    python benchmarks/bench_grf_dropjump_trials.py [TRIAL.trc ...] [--model MODEL.json] [--json OUT]
+
+Each trial is a marker file TRIAL.trc with its plates TRIAL_grf.mot beside it (plate 1 = right, 2 = left), on the
+subject's model (../shared optimized_scale_and_markers.osim). With no trial given, DJ1 of ../shared is run. The
+subject's other trials are not in ../shared; nimblephysics' repository holds them (data/grf/Subject4:
+MarkerData/DJ2.trc with ID/DJ2_grf.mot, DJ3, DJAsym1-3, ...).
+
+For each trial, four chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
+--grf ... --compare-window, figures from its summary JSON):
+
+  default            takeoff ik --cutoff auto
+  distal             the same + takeoff id --distal-motion (takeoff ik --cutoff none)
+  trunk first        takeoff ik --cutoff auto --arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder
+  trunk first+distal the same + --distal-motion from the trunk-first IK of the raw markers
+
+Window: the first contact on the plates (total vertical force > 20 N), from 30 ms after touchdown to 20 ms before
+release, as DJ1's 1.45-2.14 s is to its plates' 1.42-2.16 s. RMSE of the total GRF per axis in % body weight
+(the model's mass).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_id_vs_opensim import DATA, dropjump_model  # noqa: E402
+
+TRUNK_FIRST = ["--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder"]
+CHAINS = (("default", [], None), ("distal", [], []), ("trunk first", TRUNK_FIRST, None),
+          ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST))
+
+
+def contact_window(grf: Path, threshold_n: float = 20.0) -> tuple[float, float]:
+    """(start, end) s: the plates' first contact (total vertical > threshold), its first frame + 30 ms to its last
+    frame - 20 ms."""
+    from takeoff.dynamics import read_grf_mot
+
+    t, loads = read_grf_mot(grf, "1:calcn_r,2:calcn_l")
+    fy = sum(ld.force[:, 1] for ld in loads.values())
+    on = fy > threshold_n
+    if not on.any():
+        raise SystemExit(f"{grf}: no frame with a total vertical force above {threshold_n} N")
+    i0 = int(np.argmax(on))
+    off = np.flatnonzero(~on[i0:])
+    i1 = i0 + (int(off[0]) if off.size else len(on) - i0) - 1      # the last frame on the plates
+    return float(t[i0] + 0.03), float(t[i1] - 0.02)
+
+
+def _quiet(cli_main, argv) -> int:
+    """cli_main(argv) with its summary lines kept off the table (errors still reach stderr)."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        return cli_main(argv)
+
+
+def run_trial(cli_main, model_json: Path, trc: Path, tmp: Path) -> dict:
+    grf = trc.with_name(f"{trc.stem}_grf.mot")
+    if not grf.is_file():
+        raise SystemExit(f"{trc}: no plates file {grf.name} beside it")
+    window = contact_window(grf)
+    motions: dict = {}
+
+    def ik(cutoff, opts):
+        key = (cutoff, tuple(opts))
+        if key not in motions:
+            out = tmp / f"{trc.stem}_{cutoff}_{len(motions)}.mot"
+            if _quiet(cli_main, ["ik", "--model", str(model_json), "--markers", str(trc), "--out", str(out), "--cutoff",
+                         cutoff, "--quiet"] + list(opts)) != 0:
+                raise SystemExit(f"takeoff ik failed on {trc}")
+            motions[key] = out
+        return motions[key]
+
+    rows = {}
+    for label, ik_opts, distal_opts in CHAINS:
+        extra = [] if distal_opts is None else ["--distal-motion", str(ik("none", distal_opts))]
+        summ = tmp / f"{trc.stem}_{len(rows)}.json"
+        if _quiet(cli_main, ["id", "--model", str(model_json), "--motion", str(ik("auto", ik_opts)), "--grf", str(grf),
+                     "--estimate-grf", "iterative", "--compare-window", f"{window[0]:.3f}", f"{window[1]:.3f}",
+                     "--out", str(tmp / f"{trc.stem}_{len(rows)}.sto"), "--summary-json", str(summ)] + extra) != 0:
+            raise SystemExit(f"takeoff id failed on {trc} ({label})")
+        s = json.loads(summ.read_text())
+        rows[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
+    return {"window_s": window, "rmse_bw_pct": rows}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("trials", nargs="*", type=Path, help="marker files (TRIAL_grf.mot beside each)")
+    ap.add_argument("--model", help="takeoff model .json of optimized_scale_and_markers.osim (else imported)")
+    ap.add_argument("--json", help="write the figures here")
+    args = ap.parse_args(argv)
+    trials = args.trials or [DATA / "DJ1.trc"]
+    from cli import main as cli_main
+    from takeoff.model import save_model
+
+    model = dropjump_model(args.model)
+    figs = {}
+    print(f"RMSE of the total GRF, % body weight ({model.mass * 9.80665:.0f} N), X (anterior) / vertical / Z")
+    print(f"{'trial':10s} {'window s':12s} " + "".join(f"{label:>22s}" for label, _, _ in CHAINS))
+    with tempfile.TemporaryDirectory() as tmp:
+        mj = save_model(model, Path(tmp) / "model.json")
+        for trc in trials:
+            r = run_trial(cli_main, mj, trc, Path(tmp))
+            figs[trc.stem] = r
+            print(f"{trc.stem:10s} {r['window_s'][0]:.2f}-{r['window_s'][1]:.2f}  " + "".join(
+                f"{' / '.join(f'{v:4.1f}' for v in r['rmse_bw_pct'][label]):>22s}" for label, _, _ in CHAINS),
+                flush=True)
+    if len(figs) > 1:
+        mean = {label: np.mean([f["rmse_bw_pct"][label] for f in figs.values()], axis=0).tolist()
+                for label, _, _ in CHAINS}
+        figs["mean"] = mean
+        print(f"{'mean':10s} {'':12s} " + "".join(f"{' / '.join(f'{v:4.1f}' for v in mean[label]):>22s}"
+                                               for label, _, _ in CHAINS))
+    if args.json:
+        Path(args.json).write_text(json.dumps(figs, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
