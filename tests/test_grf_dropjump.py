@@ -172,3 +172,22 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert str(short) in err and "expected the same frames" in err
     assert takeoff_main(base + ["--distal-motion", str(q_raw)]) == 1
     assert "--distal-motion needs --estimate-grf" in capsys.readouterr().err
+
+
+def test_held_out_trials_window_rule_gives_the_issues_window_on_dj1(dropjump, tmp_path):
+    """benchmarks/bench_grf_dropjump_trials.py scores other drop jumps over their first plate contact, +30 ms /
+    -20 ms: on DJ1 that is the issue's 1.45-2.14 s. A file without contact is refused, naming it."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_grf_dropjump_trials import contact_window
+
+    np.testing.assert_allclose(contact_window(dropjump / "DJ1_grf.mot"), WHOLE, atol=1e-9)
+    from takeoff.opensim_files import read_storage, write_storage
+
+    table = read_storage(dropjump / "DJ1_grf.mot")
+    flat = tmp_path / "flat_grf.mot"
+    write_storage(flat, table.time, table.names, np.zeros_like(table.values))
+    with pytest.raises(SystemExit, match="flat_grf.mot"):
+        contact_window(flat)
