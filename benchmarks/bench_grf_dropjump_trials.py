@@ -1,12 +1,17 @@
-"""GRF from kinematics alone on other drop jumps of the drop-jump subject: a held-out check of the CLI chains
-whose figures were measured on DJ1 (benchmarks/bench_grf_dropjump.py).
+"""GRF from kinematics alone on other drop jumps, of the drop-jump subject or of another: a held-out check of the
+CLI chains whose figures were measured on DJ1 (benchmarks/bench_grf_dropjump.py).
 
     python benchmarks/bench_grf_dropjump_trials.py [TRIAL.trc ...] [--model MODEL.json] [--json OUT]
 
 Each trial is a marker file TRIAL.trc with its plates TRIAL_grf.mot beside it (plate 1 = right, 2 = left), on the
-subject's model (../shared optimized_scale_and_markers.osim). With no trial given, DJ1 of ../shared is run. The
-subject's other trials are not in ../shared; nimblephysics' repository holds them (data/grf/Subject4:
-MarkerData/DJ2.trc with ID/DJ2_grf.mot, DJ3, DJAsym1-3, ...).
+subject's model (default: ../shared optimized_scale_and_markers.osim; another subject's with --model, a takeoff
+model file from ``takeoff model import``). With no trial given, DJ1 of ../shared is run. Other trials are not in
+../shared; nimblephysics' repository holds them:
+- the same subject: data/grf/Subject4 (MarkerData/DJ2.trc with ID/DJ2_grf.mot, DJ3, DJAsym1-3, ...);
+- another subject (the markers of the same lab protocol, so the same acromion marker names): data/osim/
+  LaiArnoldSubject5 (DJ1.trc, DJ2.trc, their 2000 Hz DJn_forces.mot with plates named R_/L_/3_ground_force, and
+  LaiArnoldModified2017_poly_withArms_weldHand_scaled.osim). Measured here with the plates taken at the markers'
+  100 Hz frames and their plates renamed ground_force_1/2/3, and the model imported without its ForceSet.
 
 For each trial, four chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
 --grf ... --compare-window, figures from its summary JSON):

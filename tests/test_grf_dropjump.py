@@ -6,8 +6,9 @@ plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik 
 the default estimate) gives 13.5 % (7.8 % after the landing impact), and 11.0 % with ``takeoff id
 --distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the cutoff from the IK of the
 unfiltered markers), 9.9 % with both IKs run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers
-R_Shoulder,L_Shoulder). On five more drop jumps of the subject (benchmarks/bench_grf_dropjump_trials.py; not in
-../shared) that chain gives 10.5-17.3 %: the 10 % target is not reached on unseen jumps.
+R_Shoulder,L_Shoulder). On seven held-out drop jumps, five more of the subject and two of another subject
+(benchmarks/bench_grf_dropjump_trials.py; not in ../shared), that chain gives 10.5-17.3 %: the 10 % target is not
+reached on unseen jumps.
 The asserted bounds guard those figures against regressions.
 """
 from __future__ import annotations
