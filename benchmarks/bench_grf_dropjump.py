@@ -27,8 +27,8 @@ low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) an
 same rows, the same with ``--distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the
 cutoff from ``takeoff ik --cutoff none``; on OpenSim's IK the row "default, distal raw" takes it from DJ1_ik.mot),
 both again with the two IKs run trunk first (``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``:
-the arms fitted after the rest of the body, the acromion markers out of the trunk's fit), the timing sensitivity, a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing
-(2.57-2.64 s),
+the arms fitted after the rest of the body, the acromion markers out of the trunk's fit), the timing sensitivity,
+a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
 
@@ -287,14 +287,14 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     # takeoff ik --arms-after-trunk --shoulder-blade-markers (both IKs), then the default and --distal-motion
     _, q_tf = _takeoff_ik(model, DATA / "DJ1.trc", "auto", TRUNK_FIRST)
     _, q_tf_none = _takeoff_ik(model, DATA / "DJ1.trc", "none", TRUNK_FIRST)
-    q_tf_f, qd5, qdd5 = opensim_coordinate_filter(q_tf, time, 12.0)
-    q5, qd5, qdd5, _ = com_consistent_kinematics(model, q_tf, q_tf_f, qd5, qdd5, time, cutoff="auto")
-    on_tf = detect_contact(model, q_tf_f, time)
+    tf_filtered = opensim_coordinate_filter(q_tf, time, 12.0)
+    on_tf = detect_contact(model, tf_filtered[0], time)
+    q5, qd5, qdd5, _ = com_consistent_kinematics(model, q_tf, *tf_filtered, time, cutoff="auto")
     te = estimate_grf(model, q5, qd5, qdd5, time, contact=on_tf)
     print("takeoff ik " + " ".join(TRUNK_FIRST) + ":")
     rmse_row("  + default", te.total_force())
-    q6, qd6, qdd6, _ = com_consistent_kinematics(model, q_tf, q_tf_f, *opensim_coordinate_filter(q_tf, time, 12.0)[1:],
-                                                 time, cutoff="auto", q_distal=q_tf_none, contact=on_tf)
+    q6, qd6, qdd6, _ = com_consistent_kinematics(model, q_tf, *tf_filtered, time, cutoff="auto", q_distal=q_tf_none,
+                                                 contact=on_tf)
     td = estimate_grf(model, q6, qd6, qdd6, time, contact=on_tf)
     rmse_row("  + --distal-motion", td.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)

@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_grf_dropjump import TRUNK_FIRST  # noqa: E402
 from bench_id_vs_opensim import DATA, dropjump_model  # noqa: E402
 
-TRUNK_FIRST = ["--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder"]
 CHAINS = (("default", [], None), ("distal", [], []), ("trunk first", TRUNK_FIRST, None),
           ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST))
 
