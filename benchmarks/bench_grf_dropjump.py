@@ -24,10 +24,11 @@ default estimate against the plates read a few milliseconds earlier or later.
 
 Then takeoff's own chain from the markers, as a user runs it: ``takeoff ik --cutoff auto`` on DJ1.trc (markers
 low-passed at the cutoff Winter's residual analysis picks, then takeoff's IK) and the default estimate, with the
-same rows, the same with ``--distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the
-cutoff from ``takeoff ik --cutoff none``; on OpenSim's IK the row "default, distal raw" takes it from DJ1_ik.mot),
-both again with the two IKs run trunk first (``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``:
-the arms fitted after the rest of the body, the acromion markers out of the trunk's fit), the timing sensitivity,
+same rows, the same with ``--distal-motion`` (in contact, the CoM acceleration above the cutoff of the shanks,
+the feet and each thigh's share of its knee, from ``takeoff ik --cutoff none``; on OpenSim's IK the row
+"default, distal raw" takes it from DJ1_ik.mot), both again with the two IKs run trunk first
+(``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``: the arms fitted after the rest of the
+body, the acromion markers out of the trunk's fit), the timing sensitivity,
 a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
@@ -278,7 +279,7 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     for fc in (6.0, 8.0, 10.0):
         q3, qd3, qdd3, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=fc)
         rmse_row(f"  CoM cutoff {fc:.0f} Hz", estimate_grf(model, q3, qd3, qdd3, time, contact=de.contact).total_force())
-    # --distal-motion: in contact, the shanks' and feet's CoM acceleration above the cutoff from the raw-marker IK
+    # --distal-motion: in contact, the distal CoM acceleration above the cutoff from the raw-marker IK
     _, q_none = _takeoff_ik(model, DATA / "DJ1.trc", "none")
     q4, qd4, qdd4, _ = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff="auto", q_distal=q_none,
                                                  contact=detect_contact(model, q_f, time))

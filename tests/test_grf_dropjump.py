@@ -3,12 +3,12 @@
 Figures (printed by benchmarks/bench_grf_dropjump.py): on OpenSim's IK (DJ1_ik.mot) the takeoff default gives
 17.1 % BW vertical RMSE over the whole contact (the best zero-phase linear filter of this kinematics, fitted to the
 plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik --cutoff auto`` of DJ1.trc, then
-the default estimate) gives 13.5 % (7.8 % after the landing impact), and 11.0 % with ``takeoff id
---distal-motion`` (in contact, the shanks' and feet's CoM acceleration above the cutoff from the IK of the
-unfiltered markers), 9.9 % with both IKs run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers
-R_Shoulder,L_Shoulder). On seven held-out drop jumps, five more of the subject and two of another subject
-(benchmarks/bench_grf_dropjump_trials.py; not in ../shared), that chain gives 10.5-17.3 %: the 10 % target is not
-reached on unseen jumps.
+the default estimate) gives 13.5 % (7.8 % after the landing impact), and 10.6 % with ``takeoff id
+--distal-motion`` (in contact, the CoM acceleration above the cutoff of the shanks, the feet and each thigh's
+share of its knee, from the IK of the unfiltered markers), 9.6 % with both IKs run trunk first (takeoff ik
+--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder). On seven other drop jumps, five more of the
+subject and two of another subject (benchmarks/bench_grf_dropjump_trials.py; not in ../shared), that chain gives
+9.6-16.9 %: the 10 % target is reached on one of them.
 The asserted bounds guard those figures against regressions.
 """
 from __future__ import annotations
@@ -125,11 +125,11 @@ def test_own_chain_from_markers_vs_plates(dj, dropjump, tmp_path):
 
 @requires_opensim
 def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
-    """takeoff id --estimate-grf --distal-motion (in contact, the shanks' and feet's CoM acceleration above the
-    cutoff from the IK of the unfiltered markers): measured 11.0 % BW vertical against 13.5 % without it, X 11.0
-    against 10.7 % (benchmarks/bench_grf_dropjump.py); with both IKs run trunk first (takeoff ik --arms-after-trunk
-    --shoulder-blade-markers R_Shoulder,L_Shoulder) 9.9 % vertical, X 11.8, Z 5.3. Bad input: other frames, no
-    estimate."""
+    """takeoff id --estimate-grf --distal-motion (in contact, the CoM acceleration above the cutoff of the shanks,
+    the feet and each thigh's share of its knee, from the IK of the unfiltered markers): measured 10.6 % BW
+    vertical against 13.5 % without it, X 10.4 against 10.7 % (benchmarks/bench_grf_dropjump.py); with both IKs
+    run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder) 9.6 %
+    vertical, X 11.3, Z 5.5. Bad input: other frames, no estimate."""
     import json
 
     from cli import main as takeoff_main
@@ -157,11 +157,12 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert s["distal_motion"] == str(tf_raw)
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
           f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
-    assert figs["distal"][1] < 12.0 and figs["distal"][1] < figs["default"][1] - 1.5
-    assert figs["distal"][0] < 11.8 and figs["distal"][2] < 7.5
-    # the arms fitted after the trunk (acromion markers out of the trunk's fit): measured 9.9 / 11.8 / 5.3
-    assert figs["trunk_first"][1] < 10.3 and figs["trunk_first"][1] < figs["distal"][1] - 0.6
-    assert figs["trunk_first"][0] < 12.5 and figs["trunk_first"][2] < 6.0
+    # measured 10.4 / 10.6 / 6.9
+    assert figs["distal"][1] < 11.2 and figs["distal"][1] < figs["default"][1] - 2.5
+    assert figs["distal"][0] < 11.0 and figs["distal"][2] < 7.5
+    # the arms fitted after the trunk (acromion markers out of the trunk's fit): measured 11.3 / 9.6 / 5.5
+    assert figs["trunk_first"][1] < 10.0 and figs["trunk_first"][1] < figs["distal"][1] - 0.6
+    assert figs["trunk_first"][0] < 12.0 and figs["trunk_first"][2] < 6.0
     # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
     table = read_storage(q_raw)
     short = tmp_path / "short.mot"

@@ -149,13 +149,47 @@ def test_com_consistent_kinematics_makes_the_grf_follow_the_filtered_com():
         com_consistent_kinematics(model, q_raw, q, qd, qdd, t, cutoff=-1.0)
 
 
+def test_thigh_knee_shares_place_the_thigh_com_between_hip_and_knee():
+    """Per leg the tibia's frame (the knee centre, at the end of the imported walker-knee chain) and m_thigh *
+    lam, lam the thigh CoM's place on the hip-knee line: the femur's CoM lies 42 % of the way down in the
+    Rajagopal geometry, and the CoM is that point (within 1 cm off the line) in any pose, as the hip joint centre
+    and the tibia origin move. A model without knees is a ModelError."""
+    import pinocchio as pin
+
+    from takeoff.dynamics.com_filter import bodies_com, frame_origins, thigh_knee_shares
+    from takeoff.errors import ModelError
+    from takeoff.model import load_model
+
+    with pytest.raises(ModelError, match="knee"):
+        thigh_knee_shares(toy_model())
+    model = load_model()
+    pm = model.pin_model
+    shares = thigh_knee_shares(model)
+    assert [pm.frames[f].name for f, _ in shares] == ["tibia_r", "tibia_l"]
+    t, q, _, _ = toy_motion(model, n=30, seed=3)
+    for (frame, share), side in zip(shares, "rl"):
+        femur = pm.getJointId(f"hip_rotation_{side}")
+        c, m_thigh = bodies_com(model, q, [j for j in pm.subtrees[pm.getJointId(f"hip_flexion_{side}")]
+                                           if j not in pm.subtrees[pm.getJointId(f"knee_angle_{side}")]])
+        patella = pm.getJointId(f"patellofemoral_{side}:5")
+        assert m_thigh == pytest.approx(pm.inertias[femur].mass + pm.inertias[patella].mass)
+        lam = share / m_thigh
+        assert 0.38 < lam < 0.46
+        knee = frame_origins(model, q, frame)
+        data = pm.createData()
+        hip = np.array([(pin.forwardKinematics(pm, data, qk), data.oMi[femur].translation.copy())[1] for qk in q])
+        assert np.linalg.norm(c - (hip + lam * (knee - hip)), axis=1).max() < 0.01
+
+
 def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
-    """q_distal: in contact frames the CoM acceleration gets (m_distal / m) (a_distal by central differences -
-    a_distal low-passed at the same cutoff) added, the shanks' and feet's (default model: the bodies below each
-    knee); elsewhere, and in positions and velocities, nothing changes. Refused: a q_distal of other shape or
-    with unsolved frames, no contact; a model without knees is a ModelError."""
+    """q_distal: in contact frames the CoM acceleration gets (a_d by central differences - a_d low-passed at the
+    same cutoff) / m added, a_d the second derivative of the shanks' and feet's mass moment (default model: the
+    bodies below each knee) plus each thigh's share of its knee centre (thigh_knee_shares); elsewhere, and in
+    positions and velocities, nothing changes. Refused: a q_distal of other shape or with unsolved frames, no
+    contact; a model without knees is a ModelError."""
     from takeoff.dynamics.com_filter import (_central_acceleration, bodies_com, com_consistent_kinematics,
-                                             com_trajectory, shank_and_foot_joints)
+                                             com_trajectory, frame_origins, shank_and_foot_joints,
+                                             thigh_knee_shares)
     from takeoff.errors import ModelError
     from takeoff.kinematics.filtering import derivatives
     from takeoff.model import load_model
@@ -180,12 +214,13 @@ def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
                                                     contact=contact)
     c_d, m_d = bodies_com(model, q_dist, joints)
     assert 0.03 * model.mass < m_d < 0.3 * model.mass
-    high = np.stack([_central_acceleration(c_d[:, k], t) - derivatives(c_d[:, k], t, 6.0)[2] for k in range(3)],
-                    axis=1)
+    moment = m_d * c_d + sum(share * frame_origins(model, q_dist, f) for f, share in thigh_knee_shares(model))
+    high = np.stack([_central_acceleration(moment[:, k], t) - derivatives(moment[:, k], t, 6.0)[2]
+                     for k in range(3)], axis=1)
     _, _, a_plain = com_trajectory(model, *plain[:3])
     _, _, a2 = com_trajectory(model, q2, qd2, qdd2)
     on = contact.any(axis=1)
-    np.testing.assert_allclose(a2[on], a_plain[on] + m_d / model.mass * high[on], atol=1e-8)
+    np.testing.assert_allclose(a2[on], a_plain[on] + high[on] / model.mass, atol=1e-8)
     np.testing.assert_allclose(a2[~on], a_plain[~on], atol=1e-8)
     np.testing.assert_allclose(q2, plain[0], atol=1e-12)
     np.testing.assert_allclose(qd2, plain[1], atol=1e-12)

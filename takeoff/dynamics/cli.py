@@ -39,8 +39,9 @@ def register(subparsers) -> None:
                         "Winter's residual analysis per axis, the default; 'off' = CoM of the filtered angles)")
     p.add_argument("--distal-motion", metavar="Q_RAW.mot",
                    help="GRF estimation from lab markers: the IK of the unfiltered markers (takeoff ik --cutoff "
-                        "none; same frames as --motion). While a foot is on the ground, the shanks' and feet's CoM "
-                        "acceleration above --com-cutoff is taken from it (the impact). Not for video keypoints")
+                        "none; same frames as --motion). While a foot is on the ground, the CoM acceleration above "
+                        "--com-cutoff of the shanks, the feet and the thighs' knee ends is taken from it (the "
+                        "impact). Not for video keypoints")
     p.add_argument("--release-time", type=float, help="GRF = 0 from this time on (s; default: detected)")
     p.add_argument("--table-inclination", type=float, default=0.0,
                    help="table inclination in degrees (positive: descending in +X); gravity is rotated by it")

@@ -69,10 +69,9 @@ def com_trajectory(model, q, qd=None, qdd=None):
     return c, v, a
 
 
-def shank_and_foot_joints(model) -> list[int]:
-    """Pinocchio joint ids of both legs' shank and foot: the subtree of the joint that moves each leg's knee
-    coordinate (a coordinate named 'knee...'), found by walking up from the foot's GRF body. ModelError if a leg
-    has no such joint above its foot."""
+def _knee_joints(model) -> list[int]:
+    """Pinocchio ids of the joints that move each leg's (right, left) knee coordinate (a coordinate named
+    'knee...'), found by walking up from the foot's GRF body. ModelError if a leg has none above its foot."""
     from takeoff.dynamics.inverse_dynamics import foot_body
 
     pm = model.pin_model
@@ -88,7 +87,64 @@ def shank_and_foot_joints(model) -> list[int]:
         if j <= 0:
             raise ModelError(f"no joint with a knee coordinate ('knee...') above the {side} foot body {body!r}; "
                              "the distal (shank and foot) CoM needs one", getattr(model, "path", None))
-        out.extend(int(k) for k in pm.subtrees[j])
+        out.append(j)
+    return out
+
+
+def shank_and_foot_joints(model) -> list[int]:
+    """Pinocchio joint ids of both legs' shank and foot: the subtree of each leg's knee joint (``_knee_joints``).
+    ModelError if a leg has no knee joint above its foot."""
+    pm = model.pin_model
+    return [int(k) for j in _knee_joints(model) for k in pm.subtrees[j]]
+
+
+def thigh_knee_shares(model) -> list[tuple[int, float]]:
+    """Per leg (right, left): (shank body frame id, m_thigh * lam). The shank body is the first body at or below
+    the knee joint that carries mass (an OpenSim knee imported as a chain of coupled joints has its tibia at the
+    end of that chain); its frame's origin is the knee centre (OpenSim's tibia origin). The thigh is the bodies
+    from the leg's hip joint (the topmost joint above the knee whose parent does not carry the other leg) down
+    to, not including, the knee joint; m_thigh their mass (kg); lam the position of their CoM along the hip-knee
+    line in the neutral pose (0 at the hip joint centre, 1 at the knee centre; 0.42 in the Rajagopal and Lai
+    models). The thigh's CoM moves as (1 - lam) hip + lam knee, plus its small offset from that line.
+    ModelError if a leg has no knee, no hip joint or no massive body below its knee."""
+    pm = model.pin_model
+    data = pm.createData()
+    knees = _knee_joints(model)
+    pin.framesForwardKinematics(pm, data, pin.neutral(pm))
+    out = []
+    for jk, other in zip(knees, knees[::-1]):
+        jh = jk
+        while pm.parents[jh] > 0 and other not in pm.subtrees[pm.parents[jh]]:
+            jh = pm.parents[jh]
+        js = jk
+        while pm.inertias[js].mass <= 0 and len(pm.subtrees[js]) > 1:
+            js = pm.subtrees[js][1]                  # the next joint down the chain
+        below = set(pm.subtrees[jk])
+        thigh = [j for j in pm.subtrees[jh] if j not in below]
+        mass = sum(pm.inertias[j].mass for j in thigh)
+        if jh == jk or mass <= 0 or pm.inertias[js].mass <= 0:
+            raise ModelError("no hip joint with a thigh, or no shank body, at a knee joint; the thigh's share of "
+                             "the knee's motion needs both", getattr(model, "path", None))
+        frame = next((i for i, f in enumerate(pm.frames) if f.type == pin.FrameType.BODY and f.parentJoint == js),
+                     None)
+        if frame is None:
+            raise ModelError(f"no body frame on the shank joint {pm.names[js]!r}", getattr(model, "path", None))
+        c = sum(pm.inertias[j].mass * data.oMi[j].act(pm.inertias[j].lever) for j in thigh) / mass
+        h, k = data.oMi[jh].translation, data.oMf[frame].translation
+        lam = float(np.dot(c - h, k - h) / np.dot(k - h, k - h))
+        out.append((int(frame), float(mass * lam)))
+    return out
+
+
+def frame_origins(model, q, frame) -> np.ndarray:
+    """World position (n, 3) m of the origin of pinocchio frame ``frame`` (an id) at each frame of q."""
+    pm = model.pin_model
+    data = pm.createData()
+    out = np.full((q.shape[0], 3), np.nan)
+    for k in range(q.shape[0]):
+        if np.isfinite(q[k]).all():
+            pin.forwardKinematics(pm, data, q[k])
+            out[k] = pin.updateFramePlacement(pm, data, frame).translation
     return out
 
 
@@ -118,8 +174,9 @@ def _central_acceleration(x, time):
 
 
 def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
-    """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the shanks' and feet's
-    content above ``cut`` (Hz per axis) added to the acceleration in contact frames (com_consistent_kinematics)."""
+    """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the content above ``cut`` (Hz
+    per axis) of the shanks, the feet and the thighs' knee shares added to the acceleration in contact frames
+    (com_consistent_kinematics)."""
     from takeoff.kinematics.filtering import derivatives
 
     q_distal = np.asarray(q_distal, dtype=float)
@@ -136,10 +193,13 @@ def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
         raise InputError(f"q_distal has {bad.size} frame(s) not solved (first at t = {time[bad[0]]:g} s); the "
                          "unfiltered shank and foot CoM needs every frame the motion has")
     c_d, m_d = bodies_com(model, q_distal, shank_and_foot_joints(model))
+    moment = m_d * c_d                          # kg m: the shanks and feet, plus each thigh's share of its knee
+    for knee, share in thigh_knee_shares(model):
+        moment = moment + share * frame_origins(model, q_distal, knee)
     out = []
     for k in range(3):
-        high = _central_acceleration(c_d[:, k], time) - derivatives(c_d[:, k], time, cut[k])[2]
-        out.append((target[k][0], target[k][1], target[k][2] + np.where(on, m_d / model.mass * high, 0.0)))
+        high = _central_acceleration(moment[:, k], time) - derivatives(moment[:, k], time, cut[k])[2]
+        out.append((target[k][0], target[k][1], target[k][2] + np.where(on, high / model.mass, 0.0)))
     return out
 
 
@@ -162,16 +222,20 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
 
     q_distal: (n, nq) coordinates from IK of the unfiltered lab markers, with contact: (n,) or (n, 2) bool, the
     frames a foot is on the ground. Given, the CoM acceleration gets back, in contact frames, what the low-pass
-    took from the shanks' and feet's (``shank_and_foot_joints``): (m_distal / m) (a_distal - a_distal low-passed
-    at the same cutoff), a_distal of q_distal by central differences. The floor stops the feet and shanks within
-    a frame or two at touchdown and their markers sit on bone, so that content is the impact; the other segments'
-    markers sit on soft tissue that rings after it. In the air the whole body's CoM acceleration is gravity, so
+    took from the distal mass moment d(t) = m_distal c_distal + sum over legs of m_thigh lam p_knee (kg m):
+    the shanks and feet (``shank_and_foot_joints``) and each thigh's share of its knee centre
+    (``thigh_knee_shares``: the thigh's CoM moves as (1 - lam) hip + lam knee). That is (1 / m) (d'' - d''
+    low-passed at the same cutoff), d'' of q_distal by central differences. The floor stops the feet and shanks
+    within a frame or two at touchdown and their markers sit on bone, so that content is the impact, and the
+    thigh's knee end stops with them; the other segments' markers (and the thigh's hip end, which moves with the
+    pelvis) sit on soft tissue that rings after it. In the air the whole body's CoM acceleration is gravity, so
     the distal content there is cancelled by the rest of the body and is left out. Positions and velocities stay
     those of the low-passed CoM (the root translations' velocity does not enter the dynamics). Measured on the
     drop jump (benchmarks/bench_grf_dropjump.py), takeoff's IK of the markers: vertical GRF RMSE over the
-    landing impact 30 -> 21 % BW, whole contact 13.5 -> 11.0 %, anterior-posterior 10.7 -> 11.0 %; on OpenSim's IK
-    of the same markers no gain. Hence an option, not the default. Meant for lab markers: the noise of video
-    keypoints would pass into the GRF unfiltered."""
+    landing impact 30 -> 20 % BW, whole contact 13.5 -> 10.6 % (11.0 % with the shanks and feet alone),
+    anterior-posterior 10.7 -> 10.4 %; on OpenSim's IK of the same markers worse (17.1 -> 19.1 %). Hence an
+    option, not the default. Meant for lab markers: the noise of video keypoints would pass into the GRF
+    unfiltered."""
     from takeoff.kinematics.filtering import derivatives, sample_rate
 
     q_raw = np.asarray(q_raw, dtype=float)
