@@ -175,7 +175,7 @@ def test_thigh_knee_shares_place_the_thigh_com_between_hip_and_knee():
         assert m_thigh == pytest.approx(pm.inertias[femur].mass + pm.inertias[patella].mass)
         lam = share / m_thigh
         assert 0.38 < lam < 0.46
-        knee = frame_origins(model, q, frame)
+        knee = frame_origins(model, q, [frame])[:, 0]
         data = pm.createData()
         hip = np.array([(pin.forwardKinematics(pm, data, qk), data.oMi[femur].translation.copy())[1] for qk in q])
         assert np.linalg.norm(c - (hip + lam * (knee - hip)), axis=1).max() < 0.01
@@ -214,7 +214,7 @@ def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
                                                     contact=contact)
     c_d, m_d = bodies_com(model, q_dist, joints)
     assert 0.03 * model.mass < m_d < 0.3 * model.mass
-    moment = m_d * c_d + sum(share * frame_origins(model, q_dist, f) for f, share in thigh_knee_shares(model))
+    moment = m_d * c_d + sum(share * frame_origins(model, q_dist, [f])[:, 0] for f, share in thigh_knee_shares(model))
     high = np.stack([_central_acceleration(moment[:, k], t) - derivatives(moment[:, k], t, 6.0)[2]
                      for k in range(3)], axis=1)
     _, _, a_plain = com_trajectory(model, *plain[:3])

@@ -136,15 +136,16 @@ def thigh_knee_shares(model) -> list[tuple[int, float]]:
     return out
 
 
-def frame_origins(model, q, frame) -> np.ndarray:
-    """World position (n, 3) m of the origin of pinocchio frame ``frame`` (an id) at each frame of q."""
+def frame_origins(model, q, frames) -> np.ndarray:
+    """World positions (n, len(frames), 3) m of the origins of the pinocchio frames ``frames`` (ids) at each
+    frame of q (NaN where q is not finite)."""
     pm = model.pin_model
     data = pm.createData()
-    out = np.full((q.shape[0], 3), np.nan)
+    out = np.full((q.shape[0], len(frames), 3), np.nan)
     for k in range(q.shape[0]):
         if np.isfinite(q[k]).all():
             pin.forwardKinematics(pm, data, q[k])
-            out[k] = pin.updateFramePlacement(pm, data, frame).translation
+            out[k] = [pin.updateFramePlacement(pm, data, f).translation for f in frames]
     return out
 
 
@@ -193,9 +194,9 @@ def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
         raise InputError(f"q_distal has {bad.size} frame(s) not solved (first at t = {time[bad[0]]:g} s); the "
                          "unfiltered shank and foot CoM needs every frame the motion has")
     c_d, m_d = bodies_com(model, q_distal, shank_and_foot_joints(model))
-    moment = m_d * c_d                          # kg m: the shanks and feet, plus each thigh's share of its knee
-    for knee, share in thigh_knee_shares(model):
-        moment = moment + share * frame_origins(model, q_distal, knee)
+    knees, shares = zip(*thigh_knee_shares(model))
+    # kg m: the shanks and feet, plus each thigh's share of its knee
+    moment = m_d * c_d + np.einsum("l,nlk->nk", shares, frame_origins(model, q_distal, knees))
     out = []
     for k in range(3):
         high = _central_acceleration(moment[:, k], time) - derivatives(moment[:, k], time, cut[k])[2]
