@@ -24,6 +24,10 @@ For each trial, four chains, each run as a user runs it (takeoff ik, then takeof
 Window: the first contact on the plates (total vertical force > 20 N), from 30 ms after touchdown to 20 ms before
 release, as DJ1's 1.45-2.14 s is to its plates' 1.42-2.16 s. RMSE of the total GRF per axis in % body weight
 (the model's mass).
+
+Last, the timing sensitivity of the last chain (a diagnosis, not a method; benchmarks/bench_grf_dropjump.py has
+it for DJ1): its vertical RMSE against the plates read 3 ms earlier, 3 and 6 ms later. At the landing impact a
+few milliseconds between the markers and the plates change the figure by points.
 """
 from __future__ import annotations
 
@@ -59,6 +63,23 @@ def contact_window(grf: Path, threshold_n: float = 20.0) -> tuple[float, float]:
     return float(t[i0] + 0.03), float(t[i1] - 0.02)
 
 
+LAGS_MS = (-3.0, 3.0, 6.0)
+
+
+def rmse_plates_later(model, est_grf: Path, grf: Path, window, lag_s: float) -> list[float]:
+    """RMSE (% BW, X Y Z) of the estimated total GRF (``--grf-out``) vs the plates read ``lag_s`` later, over
+    ``window``: the timing sensitivity, a diagnosis and not a method."""
+    from takeoff.dynamics import read_grf_mot
+    from takeoff.dynamics.grf_files import resample_loads
+
+    te, est = read_grf_mot(est_grf, "1:right,2:left")
+    tg, meas = read_grf_mot(grf, "1:calcn_r,2:calcn_l")
+    meas = resample_loads(tg, meas, te + lag_s)
+    e = sum(ld.force for ld in est.values()) - sum(ld.force for ld in meas.values())
+    m = (te >= window[0] - 1e-9) & (te <= window[1] + 1e-9)
+    return (100 * np.sqrt(np.mean(e[m] ** 2, axis=0)) / (model.mass * 9.80665)).tolist()
+
+
 def _quiet(cli_main, argv) -> int:
     """cli_main(argv) with its summary lines kept off the table (errors still reach stderr)."""
     import contextlib
@@ -68,7 +89,7 @@ def _quiet(cli_main, argv) -> int:
         return cli_main(argv)
 
 
-def run_trial(cli_main, model_json: Path, trc: Path, tmp: Path) -> dict:
+def run_trial(cli_main, model, model_json: Path, trc: Path, tmp: Path) -> dict:
     grf = trc.with_name(f"{trc.stem}_grf.mot")
     if not grf.is_file():
         raise SystemExit(f"{trc}: no plates file {grf.name} beside it")
@@ -89,13 +110,16 @@ def run_trial(cli_main, model_json: Path, trc: Path, tmp: Path) -> dict:
     for label, ik_opts, distal_opts in CHAINS:
         extra = [] if distal_opts is None else ["--distal-motion", str(ik("none", distal_opts))]
         summ = tmp / f"{trc.stem}_{len(rows)}.json"
+        est = tmp / f"{trc.stem}_{len(rows)}_grf.mot"
         if _quiet(cli_main, ["id", "--model", str(model_json), "--motion", str(ik("auto", ik_opts)), "--grf", str(grf),
                      "--estimate-grf", "iterative", "--compare-window", f"{window[0]:.3f}", f"{window[1]:.3f}",
-                     "--out", str(tmp / f"{trc.stem}_{len(rows)}.sto"), "--summary-json", str(summ)] + extra) != 0:
+                     "--grf-out", str(est), "--out", str(tmp / f"{trc.stem}_{len(rows)}.sto"),
+                     "--summary-json", str(summ)] + extra) != 0:
             raise SystemExit(f"takeoff id failed on {trc} ({label})")
         s = json.loads(summ.read_text())
         rows[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
-    return {"window_s": window, "rmse_bw_pct": rows}
+    later = {f"{lag:+.0f}": rmse_plates_later(model, est, grf, window, lag / 1000) for lag in LAGS_MS}
+    return {"window_s": window, "rmse_bw_pct": rows, "last_chain_plates_read_later_ms": later}
 
 
 def main(argv=None) -> int:
@@ -111,15 +135,16 @@ def main(argv=None) -> int:
     model = dropjump_model(args.model)
     figs = {}
     print(f"RMSE of the total GRF, % body weight ({model.mass * 9.80665:.0f} N), X (anterior) / vertical / Z")
-    print(f"{'trial':10s} {'window s':12s} " + "".join(f"{label:>22s}" for label, _, _ in CHAINS))
+    print(f"{'trial':10s} {'window s':12s} " + "".join(f"{label:>22s}" for label, _, _ in CHAINS) +
+          "   last chain, vertical, plates read " + " / ".join(f"{lag:+.0f}" for lag in LAGS_MS) + " ms later")
     with tempfile.TemporaryDirectory() as tmp:
         mj = save_model(model, Path(tmp) / "model.json")
         for trc in trials:
-            r = run_trial(cli_main, mj, trc, Path(tmp))
+            r = run_trial(cli_main, model, mj, trc, Path(tmp))
             figs[trc.stem] = r
             print(f"{trc.stem:10s} {r['window_s'][0]:.2f}-{r['window_s'][1]:.2f}  " + "".join(
-                f"{' / '.join(f'{v:4.1f}' for v in r['rmse_bw_pct'][label]):>22s}" for label, _, _ in CHAINS),
-                flush=True)
+                f"{' / '.join(f'{v:4.1f}' for v in r['rmse_bw_pct'][label]):>22s}" for label, _, _ in CHAINS) +
+                "   " + " ".join(f"{v[1]:5.1f}" for v in r["last_chain_plates_read_later_ms"].values()), flush=True)
     if len(figs) > 1:
         mean = {label: np.mean([f["rmse_bw_pct"][label] for f in figs.values()], axis=0).tolist()
                 for label, _, _ in CHAINS}

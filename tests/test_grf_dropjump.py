@@ -193,3 +193,29 @@ def test_held_out_trials_window_rule_gives_the_issues_window_on_dj1(dropjump, tm
     write_storage(flat, table.time, table.names, np.zeros_like(table.values))
     with pytest.raises(SystemExit, match="flat_grf.mot"):
         contact_window(flat)
+
+
+def test_trials_bench_timing_sensitivity_reads_the_plates_later(dj, dropjump, tmp_path):
+    """The trials bench's timing diagnosis (rmse_plates_later): an 'estimate' that is the plates themselves
+    scores 0 read as they are and some % BW read 3 ms later; against a copy of the plates delayed by 20 ms it
+    scores 0 read 20 ms later."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_grf_dropjump_trials import rmse_plates_later
+    from takeoff.dynamics import read_grf_mot
+    from takeoff.dynamics.grf_files import write_grf_mot
+    from takeoff.opensim_files import read_storage, write_storage
+
+    model = dj[0]
+    grf = dropjump / "DJ1_grf.mot"
+    t, loads = read_grf_mot(grf, "1:calcn_r,2:calcn_l")
+    est, plate_map = write_grf_mot(tmp_path / "est_grf.mot", t, {"right": loads["calcn_r"], "left": loads["calcn_l"]})
+    assert plate_map == "1:right,2:left"
+    assert rmse_plates_later(model, est, grf, WHOLE, 0.0) == pytest.approx([0, 0, 0], abs=1e-6)
+    assert rmse_plates_later(model, est, grf, WHOLE, 0.003)[1] > 5.0
+    table = read_storage(grf)
+    late = tmp_path / "late_grf.mot"
+    write_storage(late, table.time + 0.02, table.names, table.values)
+    assert rmse_plates_later(model, est, late, WHOLE, 0.02) == pytest.approx([0, 0, 0], abs=1e-6)
