@@ -28,7 +28,8 @@ same rows, the same with ``--distal-motion`` (in contact, the CoM acceleration a
 the feet and each thigh's share of its knee, from ``takeoff ik --cutoff none``; on OpenSim's IK the row
 "default, distal raw" takes it from DJ1_ik.mot), both again with the two IKs run trunk first
 (``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``: the arms fitted after the rest of the
-body, the acromion markers out of the trunk's fit), the timing sensitivity,
+body, the acromion markers out of the trunk's fit), the last with ``--trunk-pitch-crossover 5`` as well (the
+trunk's pitch above 5 Hz from the whole-body fit), the timing sensitivity,
 a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
@@ -208,6 +209,7 @@ PUSH = (1.55, 2.04)
 RELEASE = (2.05, 2.14)
 LANDING2 = (2.57, 2.64)
 TRUNK_FIRST = ("--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder")   # acromion markers
+PITCH_BLEND = TRUNK_FIRST + ("--trunk-pitch-crossover", "5")
 PHASES = (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))
 
 
@@ -298,9 +300,20 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
                                                  contact=on_tf)
     td = estimate_grf(model, q6, qd6, qdd6, time, contact=on_tf)
     rmse_row("  + --distal-motion", td.total_force())
+    # the same with the trunk's pitch blended (--trunk-pitch-crossover 5) in both IKs
+    _, q_pb = _takeoff_ik(model, DATA / "DJ1.trc", "auto", PITCH_BLEND)
+    _, q_pb_none = _takeoff_ik(model, DATA / "DJ1.trc", "none", PITCH_BLEND)
+    pb_filtered = opensim_coordinate_filter(q_pb, time, 12.0)
+    on_pb = detect_contact(model, pb_filtered[0], time)
+    q7, qd7, qdd7, _ = com_consistent_kinematics(model, q_pb, *pb_filtered, time, cutoff="auto", q_distal=q_pb_none,
+                                                 contact=on_pb)
+    tp = estimate_grf(model, q7, qd7, qdd7, time, contact=on_pb)
+    print("takeoff ik " + " ".join(PITCH_BLEND) + ":")
+    rmse_row("  + --distal-motion", tp.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)
     out["second_landing_vertical_bw_pct"] = {}
-    for label, est in (("default", de), ("distal", dd), ("trunk-first", te), ("trunk-first distal", td)):
+    for label, est in (("default", de), ("distal", dd), ("trunk-first", te), ("trunk-first distal", td),
+                       ("pitch-blend distal", tp)):
         out[f"{label}_by_phase"] = _by_phase(est.total_force()[:, 1], meas_total[:, 1], time, bw)
         out["second_landing_vertical_bw_pct"][label] = float(
             100 * np.sqrt(np.mean((est.total_force()[second, 1] - meas_total[second, 1]) ** 2)) / bw)
@@ -311,7 +324,8 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     sl = out["second_landing_vertical_bw_pct"]
     print(f"  second landing {LANDING2[0]:.2f}-{LANDING2[1]:.2f} s (the record ends 40 ms later, so both suffer the "
           f"filter's end effects): vertical default {sl['default']:.1f}, --distal-motion {sl['distal']:.1f}, "
-          f"trunk-first {sl['trunk-first']:.1f}, trunk-first with --distal-motion {sl['trunk-first distal']:.1f} % BW")
+          f"trunk-first {sl['trunk-first']:.1f}, trunk-first with --distal-motion {sl['trunk-first distal']:.1f}, "
+          f"with the pitch blend too {sl['pitch-blend distal']:.1f} % BW")
     # the bandwidth floor by phase: the plates' own force low-passed at the vertical CoM cutoff the default chose
     fc_y = float(info.cutoff_hz[1])
     plates_lp = _lowpassed(meas_total[:, 1], time, fc_y)

@@ -20,6 +20,8 @@ For each trial, four chains, each run as a user runs it (takeoff ik, then takeof
   distal             the same + takeoff id --distal-motion (takeoff ik --cutoff none)
   trunk first        takeoff ik --cutoff auto --arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder
   trunk first+distal the same + --distal-motion from the trunk-first IK of the raw markers
+  pitch blend+distal the same with --trunk-pitch-crossover 5 in both IKs (the trunk's pitch above 5 Hz from the
+                     whole-body fit)
 
 Window: the first contact on the plates (total vertical force > 20 N), from 30 ms after touchdown to 20 ms before
 release, as DJ1's 1.45-2.14 s is to its plates' 1.42-2.16 s. RMSE of the total GRF per axis in % body weight
@@ -40,11 +42,11 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_grf_dropjump import TRUNK_FIRST  # noqa: E402
+from bench_grf_dropjump import PITCH_BLEND, TRUNK_FIRST  # noqa: E402
 from bench_id_vs_opensim import DATA, dropjump_model  # noqa: E402
 
 CHAINS = (("default", [], None), ("distal", [], []), ("trunk first", TRUNK_FIRST, None),
-          ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST))
+          ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST), ("pitch blend+distal", PITCH_BLEND, PITCH_BLEND))
 
 
 def contact_window(grf: Path, threshold_n: float = 20.0) -> tuple[float, float]:

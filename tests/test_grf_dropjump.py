@@ -6,9 +6,10 @@ plates, still gives 13.6 %); takeoff's own chain from the markers (``takeoff ik 
 the default estimate) gives 13.5 % (7.8 % after the landing impact), and 10.6 % with ``takeoff id
 --distal-motion`` (in contact, the CoM acceleration above the cutoff of the shanks, the feet and each thigh's
 share of its knee, from the IK of the unfiltered markers), 9.6 % with both IKs run trunk first (takeoff ik
---arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder). On seven other drop jumps, five more of the
-subject and two of another subject (benchmarks/bench_grf_dropjump_trials.py; not in ../shared), that chain gives
-9.6-16.9 %: the 10 % target is reached on one of them.
+--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder), 8.9 % with --trunk-pitch-crossover 5 in both
+as well. On seven other drop jumps, five more of the subject and two of another subject
+(benchmarks/bench_grf_dropjump_trials.py; not in ../shared), that last chain gives 9.4-16.2 %: the 10 % target is
+reached on one of them.
 The asserted bounds guard those figures against regressions.
 """
 from __future__ import annotations
@@ -129,7 +130,8 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     the feet and each thigh's share of its knee, from the IK of the unfiltered markers): measured 10.6 % BW
     vertical against 13.5 % without it, X 10.4 against 10.7 % (benchmarks/bench_grf_dropjump.py); with both IKs
     run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder) 9.6 %
-    vertical, X 11.3, Z 5.5. Bad input: other frames, no estimate."""
+    vertical, X 11.3, Z 5.5; with --trunk-pitch-crossover 5 as well 8.9 %, X 11.0, Z 5.4. Bad input: other
+    frames, no estimate."""
     import json
 
     from cli import main as takeoff_main
@@ -140,21 +142,25 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     mj = save_model(model, tmp_path / "m.json")
     q_auto, q_raw = tmp_path / "q_auto.mot", tmp_path / "q_raw.mot"
     tf_auto, tf_raw = tmp_path / "tf_auto.mot", tmp_path / "tf_raw.mot"
+    pb_auto, pb_raw = tmp_path / "pb_auto.mot", tmp_path / "pb_raw.mot"
     trunk_first = ["--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder"]
+    pitch_blend = trunk_first + ["--trunk-pitch-crossover", "5"]
     for out, cutoff, opts in ((q_auto, "auto", []), (q_raw, "none", []), (tf_auto, "auto", trunk_first),
-                              (tf_raw, "none", trunk_first)):
+                              (tf_raw, "none", trunk_first), (pb_auto, "auto", pitch_blend),
+                              (pb_raw, "none", pitch_blend)):
         assert takeoff_main(["ik", "--model", str(mj), "--markers", str(dropjump / "DJ1.trc"), "--out", str(out),
                              "--cutoff", cutoff, "--quiet"] + opts) == 0
     figs = {}
     for label, motion, extra in (("default", q_auto, []), ("distal", q_auto, ["--distal-motion", str(q_raw)]),
-                                 ("trunk_first", tf_auto, ["--distal-motion", str(tf_raw)])):
+                                 ("trunk_first", tf_auto, ["--distal-motion", str(tf_raw)]),
+                                 ("pitch_blend", pb_auto, ["--distal-motion", str(pb_raw)])):
         summ = tmp_path / f"{label}.json"
         assert takeoff_main(["id", "--model", str(mj), "--motion", str(motion), "--grf", str(dropjump / "DJ1_grf.mot"),
                              "--estimate-grf", "iterative", "--compare-window", str(WHOLE[0]), str(WHOLE[1]),
                              "--out", str(tmp_path / f"{label}.sto"), "--summary-json", str(summ)] + extra) == 0
         s = json.loads(summ.read_text())
         figs[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
-    assert s["distal_motion"] == str(tf_raw)
+    assert s["distal_motion"] == str(pb_raw)
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
           f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
     # measured 10.4 / 10.6 / 6.9
@@ -163,6 +169,9 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     # the arms fitted after the trunk (acromion markers out of the trunk's fit): measured 11.3 / 9.6 / 5.5
     assert figs["trunk_first"][1] < 10.0 and figs["trunk_first"][1] < figs["distal"][1] - 0.6
     assert figs["trunk_first"][0] < 12.0 and figs["trunk_first"][2] < 6.0
+    # the trunk's pitch above 5 Hz from the whole-body fit as well: measured 11.0 / 8.9 / 5.4
+    assert figs["pitch_blend"][1] < 9.3 and figs["pitch_blend"][1] < figs["trunk_first"][1] - 0.4
+    assert figs["pitch_blend"][0] < 11.6 and figs["pitch_blend"][2] < 6.0
     # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
     table = read_storage(q_raw)
     short = tmp_path / "short.mot"

@@ -9,7 +9,8 @@ import pytest
 import cli
 from takeoff.errors import InputError, ModelError
 from takeoff.kinematics.ik import inverse_kinematics
-from takeoff.kinematics.trunk_first import arm_coordinates, refit_arms_after_trunk
+from takeoff.kinematics.trunk_first import (arm_coordinates, blend_trunk_pitch, refit_arms_after_trunk,
+                                            trunk_pitch_coordinates)
 from takeoff.model import load_model, site_positions
 from takeoff.opensim_files import write_trc
 
@@ -98,3 +99,54 @@ def test_cli_options(model, tmp_path, capsys):
     assert cli.main(base + ["--arms-after-trunk", "--shoulder-blade-markers", "C7"]) == 1
     err = capsys.readouterr().err
     assert str(trc) in err and "C7" in err
+
+
+def test_trunk_pitch_blend_takes_each_band_from_its_fit(model):
+    """blend_trunk_pitch: the trunk's fit carries the true slow pitch plus 20 Hz ringing, the whole-body fit the
+    true pitch (slow plus a 15 Hz part) plus a 0.4 Hz pull of the arms: crossing at 5 Hz keeps the slow pitch
+    from the one and the 15 Hz part from the other, without the ringing or the pull (a tenth of either error
+    at most, away from the ends); the other coordinates stay the trunk fit's. Refused: a crossover outside
+    0 .. rate/2; a model without a trunk-pitch coordinate."""
+    rate, n = 100.0, 300
+    t = np.arange(n) / rate
+    cols = trunk_pitch_coordinates(model)
+    assert [c for c, p in zip(model.coordinate_names, cols) if p] == ["L5_S1_Flex_Ext"]
+    rng = np.random.default_rng(0)
+    q_trunk = np.tile(model.default_q, (n, 1)) + rng.normal(scale=0.01, size=(n, len(cols)))
+    q_whole = q_trunk + rng.normal(scale=0.01, size=q_trunk.shape)
+    slow, fast = 0.3 * np.sin(2 * np.pi * 1.0 * t), 0.02 * np.sin(2 * np.pi * 15.0 * t)
+    ringing, pull = 0.03 * np.sin(2 * np.pi * 20.0 * t), 0.1 * np.sin(2 * np.pi * 0.4 * t)
+    q_trunk[:, cols] = (slow + ringing)[:, None]
+    q_whole[:, cols] = (slow + fast + pull)[:, None]
+    out = blend_trunk_pitch(model, q_trunk, q_whole, rate, 5.0)
+    mid = slice(50, n - 50)
+    err = np.abs(out[mid][:, cols][:, 0] - (slow + fast)[mid])
+    assert err.max() < 0.1 * min(np.abs(ringing).max(), np.abs(pull).max())
+    np.testing.assert_array_equal(out[:, ~cols], q_trunk[:, ~cols])
+    for bad in (0.0, 50.0, -1.0):
+        with pytest.raises(InputError, match="crossover"):
+            blend_trunk_pitch(model, q_trunk, q_whole, rate, bad)
+    renamed = tuple("trunk_flex" if p else c for c, p in zip(model.coordinate_names, cols))
+    with pytest.raises(ModelError, match="lumbar_extension"):
+        trunk_pitch_coordinates(dataclasses.replace(model, coordinate_names=renamed))
+
+
+def test_cli_trunk_pitch_crossover(model, tmp_path, capsys):
+    """takeoff ik --trunk-pitch-crossover HZ: with --arms-after-trunk it runs and the summary records it;
+    without, or out of range, it is refused before any work, naming the option."""
+    import json
+
+    q, names, pts = _scene(model, n=20)
+    trc = write_trc(tmp_path / "pts.trc", np.arange(len(q)) / 100.0, names, pts)
+    out, summ = tmp_path / "q.mot", tmp_path / "s.json"
+    base = ["ik", "--model", "default", "--markers", str(trc), "--out", str(out), "--quiet", "--skeleton",
+            "halpe26", "--summary-json", str(summ)]
+    tf = ["--arms-after-trunk", "--shoulder-blade-markers", ",".join(BLADE)]
+    assert cli.main(base + tf + ["--trunk-pitch-crossover", "5"]) == 0
+    s = json.loads(summ.read_text())
+    assert s["trunk_pitch_crossover_hz"] == 5.0 and any("trunk pitch blended" in n for n in s["notes"])
+    capsys.readouterr()
+    assert cli.main(base + ["--trunk-pitch-crossover", "5"]) == 1
+    assert "--trunk-pitch-crossover needs --arms-after-trunk" in capsys.readouterr().err
+    assert cli.main(base + tf + ["--trunk-pitch-crossover", "80"]) == 1
+    assert "crossover" in capsys.readouterr().err

@@ -36,6 +36,10 @@ def register(subparsers) -> None:
     p.add_argument("--shoulder-blade-markers", default="", metavar="NAMES",
                    help="with --arms-after-trunk: comma-separated markers on the model's torso that move with the "
                         "shoulder blade (acromion markers), left out of the trunk's fit")
+    p.add_argument("--trunk-pitch-crossover", type=float, default=None, metavar="HZ",
+                   help="with --arms-after-trunk: the trunk's pitch (lumbar_extension) below HZ from the trunk's "
+                        "fit, above HZ from the whole-body fit, whose acromion markers do not ring after a landing "
+                        "as the skin markers of C7 and the sternum do (5 Hz was chosen on the drop jump)")
     p.add_argument("--no-bounds", action="store_true", help="ignore the coordinate ranges")
     p.add_argument("--degrees", action="store_true", help="write rotational coordinates in degrees")
     p.add_argument("--quiet", action="store_true", help="no progress line")
@@ -84,6 +88,8 @@ def run_ik(args: argparse.Namespace) -> int:
     blade = [m.strip() for m in args.shoulder_blade_markers.split(",") if m.strip()]
     if blade and not args.arms_after_trunk:
         raise InputError("--shoulder-blade-markers needs --arms-after-trunk")
+    if args.trunk_pitch_crossover is not None and not args.arms_after_trunk:
+        raise InputError("--trunk-pitch-crossover needs --arms-after-trunk")
     md = read_trc(args.markers)
     keep = np.ones(len(md.time), dtype=bool)
     if args.start is not None:
@@ -98,6 +104,9 @@ def run_ik(args: argparse.Namespace) -> int:
         rate = sample_rate(time) if len(time) > 1 else md.rate
     except ValueError as exc:
         raise InputError(str(exc), args.markers) from None
+    if args.trunk_pitch_crossover is not None and not 0 < args.trunk_pitch_crossover < rate / 2:
+        raise InputError(f"--trunk-pitch-crossover must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
+                         f"got {args.trunk_pitch_crossover:g}", args.markers)
     gaps = fill_gaps(pts, max_gap=int(round(args.max_gap * rate)), time=time, names=md.names)
     pts = gaps.data
     cutoff = None
@@ -129,7 +138,8 @@ def run_ik(args: argparse.Namespace) -> int:
 
         try:
             res = refit_arms_after_trunk(model, res, pts, md.names, shoulder_blade_markers=blade,
-                                         bounds=not args.no_bounds, skeleton=args.skeleton)
+                                         bounds=not args.no_bounds, skeleton=args.skeleton,
+                                         pitch_crossover_hz=args.trunk_pitch_crossover, rate=rate)
         except ModelError as exc:
             raise ModelError(exc.message, exc.path or args.model) from None
         except InputError as exc:
@@ -144,8 +154,8 @@ def run_ik(args: argparse.Namespace) -> int:
     summary.update({"markers_file": str(args.markers), "model": str(args.model), "time_range_s":
                     [float(time[0]), float(time[-1])], "rate_hz": rate, "cutoff_hz": cutoff,
                     "gap_fill": gaps.summary(), "arms_after_trunk": bool(args.arms_after_trunk),
-                    "shoulder_blade_markers": blade, "rmse_per_frame_m": [None if np.isnan(v) else float(v)
-                                                                     for v in res.rmse]})
+                    "shoulder_blade_markers": blade, "trunk_pitch_crossover_hz": args.trunk_pitch_crossover,
+                    "rmse_per_frame_m": [None if np.isnan(v) else float(v) for v in res.rmse]})
     if args.summary_json:
         atomic_write_text(args.summary_json, json.dumps(summary, indent=2))
     print(f"ik: {summary['frames_solved']}/{summary['frames']} frames, {len(res.marker_names)} points, "
