@@ -104,9 +104,13 @@ def run_ik(args: argparse.Namespace) -> int:
         rate = sample_rate(time) if len(time) > 1 else md.rate
     except ValueError as exc:
         raise InputError(str(exc), args.markers) from None
-    if args.trunk_pitch_crossover is not None and not 0 < args.trunk_pitch_crossover < rate / 2:
-        raise InputError(f"--trunk-pitch-crossover must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
-                         f"got {args.trunk_pitch_crossover:g}", args.markers)
+    if args.trunk_pitch_crossover is not None:
+        from takeoff.kinematics.trunk_first import check_pitch_crossover
+
+        try:
+            check_pitch_crossover(args.trunk_pitch_crossover, rate)   # before any work
+        except InputError as exc:
+            raise InputError(f"--trunk-pitch-crossover: {exc.message}", args.markers) from None
     gaps = fill_gaps(pts, max_gap=int(round(args.max_gap * rate)), time=time, names=md.names)
     pts = gaps.data
     cutoff = None

@@ -65,14 +65,19 @@ def trunk_pitch_coordinates(model) -> np.ndarray:
     return out
 
 
+def check_pitch_crossover(crossover_hz: float, rate: float) -> None:
+    """InputError unless 0 < crossover_hz < rate / 2 (Hz)."""
+    if not crossover_hz > 0 or not crossover_hz < rate / 2:
+        raise InputError(f"the trunk-pitch crossover must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
+                         f"got {crossover_hz:g}")
+
+
 def blend_trunk_pitch(model, q_trunk: np.ndarray, q_whole: np.ndarray, rate: float, crossover_hz: float
                       ) -> np.ndarray:
     """q_trunk (n, nq) with its trunk-pitch coordinates (``trunk_pitch_coordinates``) replaced by
     lowpass(q_trunk) + q_whole - lowpass(q_whole), both zero-lag 4th-order Butterworth at ``crossover_hz``
     (rad; rate Hz). The other coordinates are q_trunk's. NaN frames split the series (``lowpass``)."""
-    if not crossover_hz > 0 or not crossover_hz < rate / 2:
-        raise InputError(f"the trunk-pitch crossover must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
-                         f"got {crossover_hz!r}")
+    check_pitch_crossover(crossover_hz, rate)
     from takeoff.kinematics.filtering import lowpass
 
     cols = trunk_pitch_coordinates(model)
