@@ -287,27 +287,23 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
                                                  contact=detect_contact(model, q_f, time))
     dd = estimate_grf(model, q4, qd4, qdd4, time, contact=de.contact)
     rmse_row("  + --distal-motion", dd.total_force())
+    def chains(ik_opts):
+        """takeoff ik with ``ik_opts`` of the low-passed and of the raw markers, then the default estimate without
+        and with --distal-motion."""
+        _, q_a = _takeoff_ik(model, DATA / "DJ1.trc", "auto", ik_opts)
+        _, q_n = _takeoff_ik(model, DATA / "DJ1.trc", "none", ik_opts)
+        filtered = opensim_coordinate_filter(q_a, time, 12.0)
+        on = detect_contact(model, filtered[0], time)
+        return [estimate_grf(model, *com_consistent_kinematics(model, q_a, *filtered, time, cutoff="auto", **kw)[:3],
+                             time, contact=on) for kw in ({}, {"q_distal": q_n, "contact": on})]
+
     # takeoff ik --arms-after-trunk --shoulder-blade-markers (both IKs), then the default and --distal-motion
-    _, q_tf = _takeoff_ik(model, DATA / "DJ1.trc", "auto", TRUNK_FIRST)
-    _, q_tf_none = _takeoff_ik(model, DATA / "DJ1.trc", "none", TRUNK_FIRST)
-    tf_filtered = opensim_coordinate_filter(q_tf, time, 12.0)
-    on_tf = detect_contact(model, tf_filtered[0], time)
-    q5, qd5, qdd5, _ = com_consistent_kinematics(model, q_tf, *tf_filtered, time, cutoff="auto")
-    te = estimate_grf(model, q5, qd5, qdd5, time, contact=on_tf)
+    te, td = chains(TRUNK_FIRST)
     print("takeoff ik " + " ".join(TRUNK_FIRST) + ":")
     rmse_row("  + default", te.total_force())
-    q6, qd6, qdd6, _ = com_consistent_kinematics(model, q_tf, *tf_filtered, time, cutoff="auto", q_distal=q_tf_none,
-                                                 contact=on_tf)
-    td = estimate_grf(model, q6, qd6, qdd6, time, contact=on_tf)
     rmse_row("  + --distal-motion", td.total_force())
     # the same with the trunk's pitch blended (--trunk-pitch-crossover 5) in both IKs
-    _, q_pb = _takeoff_ik(model, DATA / "DJ1.trc", "auto", PITCH_BLEND)
-    _, q_pb_none = _takeoff_ik(model, DATA / "DJ1.trc", "none", PITCH_BLEND)
-    pb_filtered = opensim_coordinate_filter(q_pb, time, 12.0)
-    on_pb = detect_contact(model, pb_filtered[0], time)
-    q7, qd7, qdd7, _ = com_consistent_kinematics(model, q_pb, *pb_filtered, time, cutoff="auto", q_distal=q_pb_none,
-                                                 contact=on_pb)
-    tp = estimate_grf(model, q7, qd7, qdd7, time, contact=on_pb)
+    tp = chains(PITCH_BLEND)[1]
     print("takeoff ik " + " ".join(PITCH_BLEND) + ":")
     rmse_row("  + --distal-motion", tp.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)

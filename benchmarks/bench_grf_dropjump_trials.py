@@ -73,13 +73,12 @@ def rmse_plates_later(model, est_grf: Path, grf: Path, window, lag_s: float) -> 
     ``window``: the timing sensitivity, a diagnosis and not a method."""
     from takeoff.dynamics import read_grf_mot
     from takeoff.dynamics.grf_files import resample_loads
+    from takeoff.dynamics.grf_validation import grf_rmse
 
     te, est = read_grf_mot(est_grf, "1:right,2:left")
-    tg, meas = read_grf_mot(grf, "1:calcn_r,2:calcn_l")
-    meas = resample_loads(tg, meas, te + lag_s)
-    e = sum(ld.force for ld in est.values()) - sum(ld.force for ld in meas.values())
-    m = (te >= window[0] - 1e-9) & (te <= window[1] + 1e-9)
-    return (100 * np.sqrt(np.mean(e[m] ** 2, axis=0)) / (model.mass * 9.80665)).tolist()
+    tg, meas = read_grf_mot(grf, "1:right,2:left")
+    return grf_rmse(est, resample_loads(tg, meas, te + lag_s), te, tuple(window),
+                    model.mass * 9.80665)["total"]["rmse_bw_pct"]
 
 
 def _quiet(cli_main, argv) -> int:
