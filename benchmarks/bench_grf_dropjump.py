@@ -38,8 +38,9 @@ Last, two diagnostics of how much of the landing impact the kinematics hold (mea
 - the unfiltered kinematics: m (a_CoM + g) from the central second difference of the CoM of OpenSim's IK and of
   takeoff's IK of the raw markers (``--cutoff none``), frame by frame, against the plates over the landing impact
   (1.45-1.54 s);
-- the bandwidth an estimate needs: the plates' own force low-passed (4th-order zero-lag Butterworth) at
-  8 / 10 / 12 / 15 Hz against the plates, over the whole contact.
+- the bandwidth an estimate needs: the plates' own force low-passed at 8 / 10 / 12 / 15 Hz by the filter the
+  estimate's CoM gets (4th-order zero-lag Butterworth, ``takeoff.kinematics.filtering.lowpass``) against the
+  plates, over the whole contact.
 
 Second trial (``--static``): static1 (quiet standing on both plates), takeoff's own IK of static1.trc, then the
 takeoff default; its vertical error is the model's mass vs the plates' weight.
@@ -214,11 +215,12 @@ PHASES = (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))
 
 
 def _lowpassed(x, time, fc):
-    """x (n,) low-passed at fc Hz (4th-order zero-lag Butterworth) on the uniform ``time`` (n,) s."""
-    from scipy.signal import butter, filtfilt
+    """x (n,) low-passed at fc Hz on the uniform ``time`` (n,) s by the filter the estimate's CoM gets
+    (takeoff.kinematics.filtering.lowpass: 4th-order zero-lag Butterworth, two 2nd-order passes with Winter's
+    cutoff correction)."""
+    from takeoff.kinematics.filtering import lowpass, sample_rate
 
-    b, a = butter(4, fc / (0.5 / float(np.diff(time).mean())), "low")
-    return filtfilt(b, a, x)
+    return lowpass(x, sample_rate(time), fc)
 
 
 def _by_phase(vertical, meas_vertical, time, bw) -> dict:
