@@ -13,7 +13,7 @@ model file from ``takeoff model import``). With no trial given, DJ1 of ../shared
   LaiArnoldModified2017_poly_withArms_weldHand_scaled.osim). Measured here with the plates taken at the markers'
   100 Hz frames and their plates renamed ground_force_1/2/3, and the model imported without its ForceSet.
 
-For each trial, four chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
+For each trial, five chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
 --grf ... --compare-window, figures from its summary JSON):
 
   default            takeoff ik --cutoff auto
