@@ -29,7 +29,8 @@ the feet and each thigh's share of its knee, from ``takeoff ik --cutoff none``; 
 "default, distal raw" takes it from DJ1_ik.mot), both again with the two IKs run trunk first
 (``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``: the arms fitted after the rest of the
 body, the acromion markers out of the trunk's fit), the last with ``--trunk-pitch-crossover 5`` as well (the
-trunk's pitch above 5 Hz from the whole-body fit), the timing sensitivity,
+trunk's pitch above 5 Hz from the whole-body fit) and then with ``takeoff id --upper-body-cutoff 1`` too (the
+trunk's, head's and arms' share of the CoM along X and Z low-passed at 1 Hz), the timing sensitivity,
 a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
@@ -211,6 +212,7 @@ RELEASE = (2.05, 2.14)
 LANDING2 = (2.57, 2.64)
 TRUNK_FIRST = ("--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder")   # acromion markers
 PITCH_BLEND = TRUNK_FIRST + ("--trunk-pitch-crossover", "5")
+UPPER_BODY_HZ = 1.0   # takeoff id --upper-body-cutoff: the upper body's share of the CoM along X and Z at 1 Hz
 PHASES = (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))
 
 
@@ -289,15 +291,18 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
                                                  contact=detect_contact(model, q_f, time))
     dd = estimate_grf(model, q4, qd4, qdd4, time, contact=de.contact)
     rmse_row("  + --distal-motion", dd.total_force())
-    def chains(ik_opts):
+    def chains(ik_opts, upper_body_cutoff=None):
         """takeoff ik with ``ik_opts`` of the low-passed and of the raw markers, then the default estimate without
-        and with --distal-motion."""
+        and with --distal-motion (and with --upper-body-cutoff as well, if given)."""
         _, q_a = _takeoff_ik(model, DATA / "DJ1.trc", "auto", ik_opts)
         _, q_n = _takeoff_ik(model, DATA / "DJ1.trc", "none", ik_opts)
         filtered = opensim_coordinate_filter(q_a, time, 12.0)
         on = detect_contact(model, filtered[0], time)
+        kws = [{}, {"q_distal": q_n, "contact": on}]
+        if upper_body_cutoff is not None:
+            kws.append({"q_distal": q_n, "contact": on, "upper_body_cutoff": upper_body_cutoff})
         return [estimate_grf(model, *com_consistent_kinematics(model, q_a, *filtered, time, cutoff="auto", **kw)[:3],
-                             time, contact=on) for kw in ({}, {"q_distal": q_n, "contact": on})]
+                             time, contact=on) for kw in kws]
 
     # takeoff ik --arms-after-trunk --shoulder-blade-markers (both IKs), then the default and --distal-motion
     te, td = chains(TRUNK_FIRST)
@@ -305,9 +310,10 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     rmse_row("  + default", te.total_force())
     rmse_row("  + --distal-motion", td.total_force())
     # the same with the trunk's pitch blended (--trunk-pitch-crossover 5) in both IKs
-    tp = chains(PITCH_BLEND)[1]
+    tp, tu = chains(PITCH_BLEND, UPPER_BODY_HZ)[1:]
     print("takeoff ik " + " ".join(PITCH_BLEND) + ":")
     rmse_row("  + --distal-motion", tp.total_force())
+    rmse_row(f"    + upper body {UPPER_BODY_HZ:g} Hz", tu.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)
     out["second_landing_vertical_bw_pct"] = {}
     for label, est in (("default", de), ("distal", dd), ("trunk-first", te), ("trunk-first distal", td),

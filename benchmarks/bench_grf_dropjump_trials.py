@@ -11,9 +11,11 @@ model file from ``takeoff model import``). With no trial given, DJ1 of ../shared
 - another subject (the markers of the same lab protocol, so the same acromion marker names): data/osim/
   LaiArnoldSubject5 (DJ1.trc, DJ2.trc, their 2000 Hz DJn_forces.mot with plates named R_/L_/3_ground_force, and
   LaiArnoldModified2017_poly_withArms_weldHand_scaled.osim). Measured here with the plates taken at the markers'
-  100 Hz frames and their plates renamed ground_force_1/2/3, and the model imported without its ForceSet.
+  100 Hz frames and their plates renamed ground_force_1/2/3, and the model imported without its ForceSet;
+- a third subject (92.9 kg): data/grf/OpenCapUnfiltered (MarkerData/DJ1.trc, DJ4.trc, DJ5.trc with ID/DJn_grf.mot as
+  they are, Models/optimized_scale_and_markers.osim imported without its ForceSet).
 
-For each trial, five chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
+For each trial, six chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
 --grf ... --compare-window, figures from its summary JSON):
 
   default            takeoff ik --cutoff auto
@@ -22,6 +24,8 @@ For each trial, five chains, each run as a user runs it (takeoff ik, then takeof
   trunk first+distal the same + --distal-motion from the trunk-first IK of the raw markers
   pitch blend+distal the same with --trunk-pitch-crossover 5 in both IKs (the trunk's pitch above 5 Hz from the
                      whole-body fit)
+  +upper body 1 Hz   the same + takeoff id --upper-body-cutoff 1 (the trunk's, head's and arms' share of the CoM
+                     along X and Z low-passed at 1 Hz; the vertical is that of the chain before)
 
 Window: the first contact on the plates (total vertical force > 20 N), from 30 ms after touchdown to 20 ms before
 release, as DJ1's 1.45-2.14 s is to its plates' 1.42-2.16 s. RMSE of the total GRF per axis in % body weight
@@ -45,8 +49,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_grf_dropjump import PITCH_BLEND, TRUNK_FIRST  # noqa: E402
 from bench_id_vs_opensim import DATA, dropjump_model  # noqa: E402
 
-CHAINS = (("default", [], None), ("distal", [], []), ("trunk first", TRUNK_FIRST, None),
-          ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST), ("pitch blend+distal", PITCH_BLEND, PITCH_BLEND))
+UPPER_BODY = ("--upper-body-cutoff", "1")
+CHAINS = (("default", [], None, ()), ("distal", [], [], ()), ("trunk first", TRUNK_FIRST, None, ()),
+          ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST, ()), ("pitch blend+distal", PITCH_BLEND, PITCH_BLEND, ()),
+          ("+upper body 1 Hz", PITCH_BLEND, PITCH_BLEND, UPPER_BODY))
 
 
 def contact_window(grf: Path, threshold_n: float = 20.0) -> tuple[float, float]:
@@ -108,8 +114,9 @@ def run_trial(cli_main, model, model_json: Path, trc: Path, tmp: Path) -> dict:
         return motions[key]
 
     rows = {}
-    for label, ik_opts, distal_opts in CHAINS:
+    for label, ik_opts, distal_opts, id_opts in CHAINS:
         extra = [] if distal_opts is None else ["--distal-motion", str(ik("none", distal_opts))]
+        extra += list(id_opts)
         summ = tmp / f"{trc.stem}_{len(rows)}.json"
         est = tmp / f"{trc.stem}_{len(rows)}_grf.mot"
         if _quiet(cli_main, ["id", "--model", str(model_json), "--motion", str(ik("auto", ik_opts)), "--grf", str(grf),
@@ -136,7 +143,7 @@ def main(argv=None) -> int:
     model = dropjump_model(args.model)
     figs = {}
     print(f"RMSE of the total GRF, % body weight ({model.mass * 9.80665:.0f} N), X (anterior) / vertical / Z")
-    print(f"{'trial':10s} {'window s':12s} " + "".join(f"{label:>22s}" for label, _, _ in CHAINS) +
+    print(f"{'trial':10s} {'window s':12s} " + "".join(f"{label:>22s}" for label, *_ in CHAINS) +
           "   last chain, vertical, plates read " + " / ".join(f"{lag:+.0f}" for lag in LAGS_MS) + " ms later")
     with tempfile.TemporaryDirectory() as tmp:
         mj = save_model(model, Path(tmp) / "model.json")
@@ -144,14 +151,14 @@ def main(argv=None) -> int:
             r = run_trial(cli_main, model, mj, trc, Path(tmp))
             figs[trc.stem] = r
             print(f"{trc.stem:10s} {r['window_s'][0]:.2f}-{r['window_s'][1]:.2f}  " + "".join(
-                f"{' / '.join(f'{v:4.1f}' for v in r['rmse_bw_pct'][label]):>22s}" for label, _, _ in CHAINS) +
+                f"{' / '.join(f'{v:4.1f}' for v in r['rmse_bw_pct'][label]):>22s}" for label, *_ in CHAINS) +
                 "   " + " ".join(f"{v[1]:5.1f}" for v in r["last_chain_plates_read_later_ms"].values()), flush=True)
     if len(figs) > 1:
         mean = {label: np.mean([f["rmse_bw_pct"][label] for f in figs.values()], axis=0).tolist()
-                for label, _, _ in CHAINS}
+                for label, *_ in CHAINS}
         figs["mean"] = mean
         print(f"{'mean':10s} {'':12s} " + "".join(f"{' / '.join(f'{v:4.1f}' for v in mean[label]):>22s}"
-                                               for label, _, _ in CHAINS))
+                                               for label, *_ in CHAINS))
     if args.json:
         Path(args.json).write_text(json.dumps(figs, indent=2))
     return 0

@@ -130,8 +130,9 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     the feet and each thigh's share of its knee, from the IK of the unfiltered markers): measured 10.6 % BW
     vertical against 13.5 % without it, X 10.4 against 10.7 % (benchmarks/bench_grf_dropjump.py); with both IKs
     run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder) 9.6 %
-    vertical, X 11.3, Z 5.5; with --trunk-pitch-crossover 5 as well 8.9 %, X 11.0, Z 5.4. Bad input: other
-    frames, no estimate."""
+    vertical, X 11.3, Z 5.5; with --trunk-pitch-crossover 5 as well 8.9 %, X 11.0, Z 5.4; and with
+    takeoff id --upper-body-cutoff 1 (the upper body's share of the CoM along X and Z at 1 Hz) X 6.0, Z 3.3, the
+    vertical unchanged. Bad input: other frames, no estimate, an upper-body cutoff above half the frame rate."""
     import json
 
     from cli import main as takeoff_main
@@ -153,14 +154,15 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     figs = {}
     for label, motion, extra in (("default", q_auto, []), ("distal", q_auto, ["--distal-motion", str(q_raw)]),
                                  ("trunk_first", tf_auto, ["--distal-motion", str(tf_raw)]),
-                                 ("pitch_blend", pb_auto, ["--distal-motion", str(pb_raw)])):
+                                 ("pitch_blend", pb_auto, ["--distal-motion", str(pb_raw)]),
+                                 ("upper_body", pb_auto, ["--distal-motion", str(pb_raw), "--upper-body-cutoff", "1"])):
         summ = tmp_path / f"{label}.json"
         assert takeoff_main(["id", "--model", str(mj), "--motion", str(motion), "--grf", str(dropjump / "DJ1_grf.mot"),
                              "--estimate-grf", "iterative", "--compare-window", str(WHOLE[0]), str(WHOLE[1]),
                              "--out", str(tmp_path / f"{label}.sto"), "--summary-json", str(summ)] + extra) == 0
         s = json.loads(summ.read_text())
         figs[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
-    assert s["distal_motion"] == str(pb_raw)
+    assert s["distal_motion"] == str(pb_raw) and s["upper_body_cutoff_hz"] == 1.0
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
           f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
     # measured 10.4 / 10.6 / 6.9
@@ -172,6 +174,10 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     # the trunk's pitch above 5 Hz from the whole-body fit as well: measured 11.0 / 8.9 / 5.4
     assert figs["pitch_blend"][1] < 9.3 and figs["pitch_blend"][1] < figs["trunk_first"][1] - 0.4
     assert figs["pitch_blend"][0] < 11.6 and figs["pitch_blend"][2] < 6.0
+    # the upper body's share of the CoM along X and Z at 1 Hz: measured 6.0 / 8.9 / 3.3, the vertical unchanged
+    assert figs["upper_body"][1] == pytest.approx(figs["pitch_blend"][1], abs=1e-6)
+    assert figs["upper_body"][0] < 7.0 and figs["upper_body"][0] < figs["pitch_blend"][0] - 3.5
+    assert figs["upper_body"][2] < 4.0 and figs["upper_body"][2] < figs["pitch_blend"][2] - 1.5
     # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
     table = read_storage(q_raw)
     short = tmp_path / "short.mot"
@@ -183,6 +189,11 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert str(short) in err and "expected the same frames" in err
     assert takeoff_main(base + ["--distal-motion", str(q_raw)]) == 1
     assert "--distal-motion needs --estimate-grf" in capsys.readouterr().err
+    assert takeoff_main(base + ["--upper-body-cutoff", "1"]) == 1
+    assert "--upper-body-cutoff needs --estimate-grf" in capsys.readouterr().err
+    assert takeoff_main(base + ["--estimate-grf", "iterative", "--upper-body-cutoff", "80"]) == 1
+    err = capsys.readouterr().err
+    assert str(q_auto) in err and "half the frame rate" in err
 
 
 def test_held_out_trials_window_rule_gives_the_issues_window_on_dj1(dropjump, tmp_path):

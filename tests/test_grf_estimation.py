@@ -181,6 +181,56 @@ def test_thigh_knee_shares_place_the_thigh_com_between_hip_and_knee():
         assert np.linalg.norm(c - (hip + lam * (knee - hip)), axis=1).max() < 0.01
 
 
+def test_com_consistent_kinematics_with_a_slow_upper_body():
+    """upper_body_cutoff: the upper body's share of the CoM (the subtree of the lowest trunk-pitch joint: lumbar
+    vertebrae, torso, head, arms; not the pelvis or legs) along x and z is low-passed at that cutoff instead of
+    the CoM's: the CoM's x and z position, velocity and acceleration change by exactly (m_u / m) (d(c_u;
+    cutoff) - d(c_u; usual)), y not at all, and a 6 Hz trunk sway leaves the horizontal CoM acceleration.
+    Refused: a cutoff outside 0 .. half the frame rate; a model without a trunk pitch is a ModelError."""
+    from takeoff.dynamics.com_filter import bodies_com, com_consistent_kinematics, com_trajectory, upper_body_joints
+    from takeoff.errors import ModelError
+    from takeoff.kinematics.filtering import derivatives
+    from takeoff.model import load_model
+
+    with pytest.raises(ModelError, match="trunk-pitch"):
+        upper_body_joints(toy_model())
+    model = load_model()
+    pm = model.pin_model
+    joints = upper_body_joints(model)
+    names = {pm.names[j] for j in joints}
+    assert any(n.startswith("L5_S1") for n in names) and any(n.startswith(("elbow", "arm_")) for n in names)
+    assert not any(n.startswith(("hip", "pelvis", "knee")) for n in names)
+    c_u, m_u = bodies_com(model, np.zeros((1, pm.nq)), joints)
+    assert 0.4 * model.mass < m_u < 0.7 * model.mass
+    t, q, qd, qdd = toy_motion(model, n=200, seed=5)
+    pitch = model.coordinate_names.index("L5_S1_Flex_Ext")
+    sway = q.copy()
+    sway[:, pitch] += 0.05 * np.sin(2 * np.pi * 6.0 * t)
+    plain = com_consistent_kinematics(model, sway, q, qd, qdd, t, cutoff=12.0)
+    slow = com_consistent_kinematics(model, sway, q, qd, qdd, t, cutoff=12.0, upper_body_cutoff=1.0)
+    c_u, m_u = bodies_com(model, sway, joints)
+    p0, v0, a0 = com_trajectory(model, *plain[:3])
+    p1, v1, a1 = com_trajectory(model, *slow[:3])
+    for k in (0, 2):
+        d = [(m_u / model.mass) * (x - y) for x, y in zip(derivatives(c_u[:, k], t, 1.0),
+                                                           derivatives(c_u[:, k], t, 12.0))]
+        for got, base, add in ((p1, p0, d[0]), (v1, v0, d[1]), (a1, a0, d[2])):
+            np.testing.assert_allclose(got[:, k], base[:, k] + add, atol=1e-8)
+    for got, base in ((p1, p0), (v1, v0), (a1, a0)):
+        np.testing.assert_allclose(got[:, 1], base[:, 1], atol=1e-10)
+    # the sway's share of the horizontal CoM acceleration, away from the clip's ends
+    still = com_consistent_kinematics(model, q, q, qd, qdd, t, cutoff=12.0, upper_body_cutoff=1.0)
+    _, _, a_still = com_trajectory(model, *still[:3])
+    _, _, a_plain_still = com_trajectory(model, *com_consistent_kinematics(model, q, q, qd, qdd, t, cutoff=12.0)[:3])
+    mid = slice(40, 160)
+    swing_plain = np.abs(a0[mid, 0] - a_plain_still[mid, 0]).max()
+    assert swing_plain > 0.2                                             # m/s^2: the sway is seen without it
+    assert np.abs(a1[mid, 0] - a_still[mid, 0]).max() < 0.05 * swing_plain
+    for bad in (0.0, 50.0):
+        with pytest.raises(InputError, match="upper-body cutoff"):
+            com_consistent_kinematics(model, sway, q, qd, qdd, t, upper_body_cutoff=bad)
+
+
 def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
     """q_distal: in contact frames the CoM acceleration gets (a_d by central differences - a_d low-passed at the
     same cutoff) / m added, a_d the second derivative of the shanks' and feet's mass moment (default model: the

@@ -1,7 +1,8 @@
 """``takeoff id``: inverse dynamics of a motion with measured or estimated ground reaction forces.
 
     takeoff id --model M --motion q.mot [--grf G.mot --grf-map 1:calcn_r,2:calcn_l]
-               [--estimate-grf iterative|lstsq --grf-out EST.mot [--distal-motion Q_RAW.mot]]
+               [--estimate-grf iterative|lstsq --grf-out EST.mot [--distal-motion Q_RAW.mot]
+                [--upper-body-cutoff HZ]]
                [--table-inclination DEG]
                [--cutoff HZ] --out id.sto [--summary-json S]
 
@@ -42,6 +43,10 @@ def register(subparsers) -> None:
                         "none; same frames as --motion). While a foot is on the ground, the CoM acceleration above "
                         "--com-cutoff of the shanks, the feet and the thighs' knee ends is taken from it (the "
                         "impact). Not for video keypoints")
+    p.add_argument("--upper-body-cutoff", type=float, metavar="HZ",
+                   help="GRF estimation from lab markers: the trunk's, head's and arms' share of the CoM along the "
+                        "table plane (X, Z) low-passed at HZ instead of --com-cutoff (1 on lab drop jumps: the "
+                        "anterior-posterior error is mostly that share); the normal force is unchanged")
     p.add_argument("--release-time", type=float, help="GRF = 0 from this time on (s; default: detected)")
     p.add_argument("--table-inclination", type=float, default=0.0,
                    help="table inclination in degrees (positive: descending in +X); gravity is rotated by it")
@@ -94,10 +99,19 @@ def run_id(args) -> int:
         raise InputError("--grf-out needs --estimate-grf")
     if args.distal_motion and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
         raise InputError("--distal-motion needs --estimate-grf and a --com-cutoff (not 'off')", args.distal_motion)
+    if args.upper_body_cutoff is not None and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
+        raise InputError("--upper-body-cutoff needs --estimate-grf and a --com-cutoff (not 'off')")
     from takeoff.kinematics.cli import load_any_model
 
     model = load_any_model(args.model)
     time, q = read_motion(args.motion, model)
+    if args.upper_body_cutoff is not None:
+        from takeoff.kinematics.filtering import sample_rate
+
+        half = sample_rate(time) / 2
+        if not 0 < args.upper_body_cutoff < half:
+            raise InputError(f"--upper-body-cutoff {args.upper_body_cutoff:g}: expected a cutoff between 0 and half "
+                             f"the frame rate ({half:g} Hz)", args.motion)
     q_distal = None
     if args.distal_motion:
         t_d, q_distal = read_motion(args.distal_motion, model)
@@ -141,7 +155,8 @@ def run_id(args) -> int:
                 raise InputError(f"--com-cutoff {args.com_cutoff!r}: expected a number (Hz), auto or off") from None
             try:
                 q_e, qd_e, qdd_e, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=cut,
-                                                                   q_distal=q_distal, contact=contact)
+                                                                   q_distal=q_distal, contact=contact,
+                                                                   upper_body_cutoff=args.upper_body_cutoff)
             except InputError as exc:
                 if q_distal is None or exc.path is not None:
                     raise
@@ -149,6 +164,8 @@ def run_id(args) -> int:
             summary["com_cutoff_hz"] = list(info.cutoff_hz)
             if q_distal is not None:
                 summary["distal_motion"] = str(args.distal_motion)
+            if args.upper_body_cutoff is not None:
+                summary["upper_body_cutoff_hz"] = float(args.upper_body_cutoff)
             summary["com_root_shift_rms_m"] = info.shift_rms_m
         estimate = estimate_grf(model, q_e, qd_e, qdd_e, time, method=args.estimate_grf,
                                 table=table if args.grf_variant == "table" else None, mu=args.mu,

@@ -204,6 +204,44 @@ def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
     return out
 
 
+def upper_body_joints(model) -> list[int]:
+    """Pinocchio joint ids of the upper body: the trunk, head and arms, i.e. the subtree of the lowest joint that
+    moves a trunk-pitch coordinate (``lumbar_extension``; ``L5_S1_Flex_Ext`` in takeoff's own model, whose
+    subtree holds the lumbar vertebrae too). ModelError if the model has none."""
+    from takeoff.kinematics.trunk_first import trunk_pitch_coordinates
+
+    pm = model.pin_model
+    try:
+        pitch = np.flatnonzero(trunk_pitch_coordinates(model))
+    except ModelError:
+        raise ModelError("the model has no trunk-pitch coordinate (lumbar_extension or L5_S1_Flex_Ext); the upper "
+                         "body (the bodies above it) cannot be found", getattr(model, "path", None)) from None
+    joints = [j for j in range(1, pm.njoints)
+              if any(pm.joints[j].idx_q <= i < pm.joints[j].idx_q + pm.joints[j].nq for i in pitch)]
+    top = min(joints, key=lambda j: len(pm.supports[j]))
+    return [int(j) for j in pm.subtrees[top]]
+
+
+def _with_slow_upper_body(model, q_raw, time, cut, cutoff_hz, target):
+    """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the upper body's
+    (``upper_body_joints``) share along x and z low-passed at ``cutoff_hz`` instead of ``cut`` (Hz per axis):
+    (m_upper / m) (d(c_upper; cutoff_hz) - d(c_upper; cut)) added, d = takeoff's filtered derivatives. The normal
+    axis (y) is left as it is (com_consistent_kinematics)."""
+    from takeoff.kinematics.filtering import derivatives, sample_rate
+
+    rate = sample_rate(np.asarray(time, dtype=float))
+    if not 0 < cutoff_hz < rate / 2:
+        raise InputError(f"the upper-body cutoff must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
+                         f"got {cutoff_hz:g}")
+    c_u, m_u = bodies_com(model, q_raw, upper_body_joints(model))
+    share = m_u / model.mass
+    out = list(target)
+    for k in (0, 2):
+        slow, usual = derivatives(c_u[:, k], time, cutoff_hz), derivatives(c_u[:, k], time, cut[k])
+        out[k] = tuple(t + share * (a - b) for t, a, b in zip(target[k], slow, usual))
+    return out
+
+
 def _cutoffs(c_raw, rate, cutoff):
     if cutoff is None or (isinstance(cutoff, str) and cutoff == "auto"):
         from takeoff.kinematics.filtering import residual_analysis
@@ -215,7 +253,8 @@ def _cutoffs(c_raw, rate, cutoff):
     return tuple(float(x) for x in arr)
 
 
-def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_distal=None, contact=None):
+def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_distal=None, contact=None,
+                              upper_body_cutoff=None):
     """Shift the root translations of (q, qd, qdd) so that the model CoM follows the CoM of ``q_raw``
     low-passed at ``cutoff`` (Hz: a number, three numbers for x, y, z, or 'auto' = Winter's residual analysis
     per axis). q_raw: (n, nq) unfiltered (or lightly filtered) coordinates; q, qd, qdd: the filtered ones used
@@ -236,7 +275,19 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     landing impact 30 -> 20 % BW, whole contact 13.5 -> 10.6 % (11.0 % with the shanks and feet alone),
     anterior-posterior 10.7 -> 10.4 %; on OpenSim's IK of the same markers worse (17.1 -> 19.1 %). Hence an
     option, not the default. Meant for lab markers: the noise of video keypoints would pass into the GRF
-    unfiltered."""
+    unfiltered.
+
+    upper_body_cutoff: Hz, or None. Given, the upper body's (trunk, head and arms: ``upper_body_joints``) share of
+    the CoM along x and z (the table plane; horizontal on level ground) is low-passed at this cutoff instead; the
+    normal axis y, hence the normal force, is unchanged. On lab drop jumps the anterior-posterior GRF error is
+    almost all in that share: above 1 Hz it correlates with the error at r = 0.76-0.95 on the six jumps of the
+    first subject (regression slope -0.8 to -1.3: the plates show next to none of it), whereas the trunk's
+    motion relative to the lumbar joint, low-passed the same way, makes both axes worse. At 1 Hz (chosen on
+    DJ1 from 0.5-4 Hz) X goes 11.0 -> 6.0 % BW and Z 5.4 -> 3.3 % there, and on ten other jumps of three
+    subjects X 14.9 -> 9.3 % (seven jumps of two subjects) and 16.1 -> 12.6 % (three of a third), lower on nine
+    of the ten, Z lower on all ten (benchmarks/bench_grf_dropjump*.py). Meant for lab markers; which artefact
+    it is (thorax skin, shoulder blades, the arms' soft tissue, the model's mass distribution) the data cannot
+    tell apart. What the upper body's horizontal motion really does above the cutoff is lost."""
     from takeoff.kinematics.filtering import derivatives, sample_rate
 
     q_raw = np.asarray(q_raw, dtype=float)
@@ -247,6 +298,8 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     rate = sample_rate(np.asarray(time, dtype=float))
     cut = _cutoffs(c_raw, rate, cutoff)
     target = [derivatives(c_raw[:, k], time, cut[k]) for k in range(3)]
+    if upper_body_cutoff is not None:
+        target = _with_slow_upper_body(model, q_raw, time, cut, float(upper_body_cutoff), target)
     if q_distal is not None:
         target = _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target)
     c_f = np.stack([t[0] for t in target], axis=1)
