@@ -106,12 +106,13 @@ def run_id(args) -> int:
     model = load_any_model(args.model)
     time, q = read_motion(args.motion, model)
     if args.upper_body_cutoff is not None:
+        from takeoff.dynamics.com_filter import check_upper_body_cutoff
         from takeoff.kinematics.filtering import sample_rate
 
-        half = sample_rate(time) / 2
-        if not 0 < args.upper_body_cutoff < half:
-            raise InputError(f"--upper-body-cutoff {args.upper_body_cutoff:g}: expected a cutoff between 0 and half "
-                             f"the frame rate ({half:g} Hz)", args.motion)
+        try:
+            check_upper_body_cutoff(args.upper_body_cutoff, sample_rate(time))   # before any work
+        except InputError as exc:
+            raise InputError(f"--upper-body-cutoff: {exc.message}", args.motion) from None
     q_distal = None
     if args.distal_motion:
         t_d, q_distal = read_motion(args.distal_motion, model)
