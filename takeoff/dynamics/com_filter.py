@@ -285,13 +285,13 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     the CoM along x and z (the table plane; horizontal on level ground) is low-passed at this cutoff instead; the
     normal axis y, hence the normal force, is unchanged. On lab drop jumps the anterior-posterior GRF error is
     almost all in that share: above 1 Hz it correlates with the error at r = 0.76-0.95 on the six jumps of the
-    first subject (regression slope -0.8 to -1.3: the plates show next to none of it), whereas the trunk's
-    motion relative to the lumbar joint, low-passed the same way, makes both axes worse. At 1 Hz (chosen on
-    DJ1 from 0.5-4 Hz) X goes 11.0 -> 6.0 % BW and Z 5.4 -> 3.3 % there, and on ten other jumps of three
-    subjects X 14.9 -> 9.3 % (seven jumps of two subjects) and 16.1 -> 12.6 % (three of a third), lower on nine
-    of the ten, Z lower on all ten (benchmarks/bench_grf_dropjump*.py). Meant for lab markers; which artefact
-    it is (thorax skin, shoulder blades, the arms' soft tissue, the model's mass distribution) the data cannot
-    tell apart. What the upper body's horizontal motion really does above the cutoff is lost."""
+    first subject (regression slope -0.8 to -1.3: the plates show next to none of it); low-passing the trunk's
+    motion relative to the lumbar joint instead makes the vertical worse and X at best 0.8 points better. At
+    1 Hz (chosen on DJ1 from 0.5-4 Hz) X goes 11.0 -> 6.0 % BW and Z 5.4 -> 3.3 % there, and on ten other jumps
+    of three subjects X 14.9 -> 9.3 % (seven jumps of two subjects) and 16.1 -> 12.6 % (three of a third), lower
+    on nine of the ten, Z lower on all ten (benchmarks/bench_grf_dropjump*.py). Meant for lab markers; which
+    artefact it is (thorax skin, shoulder blades, the arms' soft tissue, the model's mass distribution) the data
+    cannot tell apart. What the upper body's horizontal motion really does above the cutoff is lost."""
     from takeoff.kinematics.filtering import derivatives, sample_rate
 
     q_raw = np.asarray(q_raw, dtype=float)
