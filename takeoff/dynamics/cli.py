@@ -106,11 +106,10 @@ def run_id(args) -> int:
     model = load_any_model(args.model)
     time, q = read_motion(args.motion, model)
     if args.upper_body_cutoff is not None:
-        from takeoff.dynamics.com_filter import check_upper_body_cutoff
-        from takeoff.kinematics.filtering import sample_rate
+        from takeoff.kinematics.filtering import check_below_nyquist, sample_rate
 
         try:
-            check_upper_body_cutoff(args.upper_body_cutoff, sample_rate(time))   # before any work
+            check_below_nyquist("upper-body cutoff", args.upper_body_cutoff, sample_rate(time))   # before any work
         except InputError as exc:
             raise InputError(f"--upper-body-cutoff: {exc.message}", args.motion) from None
     q_distal = None

@@ -222,21 +222,14 @@ def upper_body_joints(model) -> list[int]:
     return [int(j) for j in pm.subtrees[top]]
 
 
-def check_upper_body_cutoff(cutoff_hz: float, rate: float) -> None:
-    """InputError unless 0 < cutoff_hz < rate / 2 (Hz)."""
-    if not 0 < cutoff_hz < rate / 2:
-        raise InputError(f"the upper-body cutoff must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
-                         f"got {cutoff_hz:g}")
-
-
 def _with_slow_upper_body(model, q_raw, time, cut, cutoff_hz, target):
     """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the upper body's
     (``upper_body_joints``) share along x and z low-passed at ``cutoff_hz`` instead of ``cut`` (Hz per axis):
     (m_upper / m) (d(c_upper; cutoff_hz) - d(c_upper; cut)) added, d = takeoff's filtered derivatives. The normal
     axis (y) is left as it is (com_consistent_kinematics)."""
-    from takeoff.kinematics.filtering import derivatives, sample_rate
+    from takeoff.kinematics.filtering import check_below_nyquist, derivatives, sample_rate
 
-    check_upper_body_cutoff(cutoff_hz, sample_rate(np.asarray(time, dtype=float)))
+    check_below_nyquist("upper-body cutoff", cutoff_hz, sample_rate(np.asarray(time, dtype=float)))
     c_u, m_u = bodies_com(model, q_raw, upper_body_joints(model))
     share = m_u / model.mass
     out = list(target)

@@ -23,6 +23,14 @@ from scipy.signal import butter, filtfilt
 from takeoff.kinematics.gapfill import nan_runs
 
 
+def check_below_nyquist(what: str, hz: float, rate: float) -> None:
+    """InputError unless 0 < hz < rate / 2 (Hz); ``what`` names the frequency in the message."""
+    from takeoff.errors import InputError
+
+    if not 0 < hz < rate / 2:
+        raise InputError(f"the {what} must lie between 0 and half the frame rate ({rate / 2:g} Hz), got {hz:g}")
+
+
 def sample_rate(time: np.ndarray) -> float:
     """Sampling rate (Hz) of a time vector (s), requiring (near-)uniform sampling."""
     time = np.asarray(time, dtype=float)

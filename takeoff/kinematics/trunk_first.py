@@ -67,9 +67,9 @@ def trunk_pitch_coordinates(model) -> np.ndarray:
 
 def check_pitch_crossover(crossover_hz: float, rate: float) -> None:
     """InputError unless 0 < crossover_hz < rate / 2 (Hz)."""
-    if not crossover_hz > 0 or not crossover_hz < rate / 2:
-        raise InputError(f"the trunk-pitch crossover must lie between 0 and half the frame rate ({rate / 2:g} Hz), "
-                         f"got {crossover_hz:g}")
+    from takeoff.kinematics.filtering import check_below_nyquist
+
+    check_below_nyquist("trunk-pitch crossover", crossover_hz, rate)
 
 
 def blend_trunk_pitch(model, q_trunk: np.ndarray, q_whole: np.ndarray, rate: float, crossover_hz: float
