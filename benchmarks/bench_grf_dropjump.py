@@ -30,7 +30,9 @@ the feet and each thigh's share of its knee, from ``takeoff ik --cutoff none``; 
 (``--arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder``: the arms fitted after the rest of the
 body, the acromion markers out of the trunk's fit), the last with ``--trunk-pitch-crossover 5`` as well (the
 trunk's pitch above 5 Hz from the whole-body fit) and then with ``takeoff id --upper-body-cutoff 1`` too (the
-trunk's, head's and arms' share of the CoM along X and Z low-passed at 1 Hz), the timing sensitivity,
+trunk's, head's and arms' share of the CoM along X and Z low-passed at 1 Hz), then with
+``--upper-body-push-cutoff 4`` too (their vertical share at 4 Hz in the push: from 100 ms after touchdown to
+100 ms before the lift-off), the timing sensitivity,
 a per-window breakdown (landing impact 1.45-1.54 s, push, release) and the second landing (2.57-2.64 s),
 next to the same breakdown of the plates' own force low-passed at the vertical CoM cutoff the default chose (what
 an estimate of that bandwidth that made no other error would score).
@@ -213,6 +215,7 @@ LANDING2 = (2.57, 2.64)
 TRUNK_FIRST = ("--arms-after-trunk", "--shoulder-blade-markers", "R_Shoulder,L_Shoulder")   # acromion markers
 PITCH_BLEND = TRUNK_FIRST + ("--trunk-pitch-crossover", "5")
 UPPER_BODY_HZ = 1.0   # takeoff id --upper-body-cutoff: the upper body's share of the CoM along X and Z at 1 Hz
+UPPER_BODY_PUSH_HZ = 4.0   # takeoff id --upper-body-push-cutoff: its vertical share at 4 Hz in the push
 PHASES = (("impact", IMPACT), ("push", PUSH), ("release", RELEASE))
 
 
@@ -291,16 +294,18 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
                                                  contact=detect_contact(model, q_f, time))
     dd = estimate_grf(model, q4, qd4, qdd4, time, contact=de.contact)
     rmse_row("  + --distal-motion", dd.total_force())
-    def chains(ik_opts, upper_body_cutoff=None):
+    def chains(ik_opts, upper_body=False):
         """takeoff ik with ``ik_opts`` of the low-passed and of the raw markers, then the default estimate without
-        and with --distal-motion (and with --upper-body-cutoff as well, if given)."""
+        and with --distal-motion (and, with ``upper_body``, with --upper-body-cutoff as well, then with
+        --upper-body-push-cutoff too)."""
         _, q_a = _takeoff_ik(model, DATA / "DJ1.trc", "auto", ik_opts)
         _, q_n = _takeoff_ik(model, DATA / "DJ1.trc", "none", ik_opts)
         filtered = opensim_coordinate_filter(q_a, time, 12.0)
         on = detect_contact(model, filtered[0], time)
         kws = [{}, {"q_distal": q_n, "contact": on}]
-        if upper_body_cutoff is not None:
-            kws.append({"q_distal": q_n, "contact": on, "upper_body_cutoff": upper_body_cutoff})
+        if upper_body:
+            kws.append({"q_distal": q_n, "contact": on, "upper_body_cutoff": UPPER_BODY_HZ})
+            kws.append({**kws[-1], "upper_body_push_cutoff": UPPER_BODY_PUSH_HZ})
         return [estimate_grf(model, *com_consistent_kinematics(model, q_a, *filtered, time, cutoff="auto", **kw)[:3],
                              time, contact=on) for kw in kws]
 
@@ -310,14 +315,15 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     rmse_row("  + default", te.total_force())
     rmse_row("  + --distal-motion", td.total_force())
     # the same with the trunk's pitch blended (--trunk-pitch-crossover 5) in both IKs
-    tp, tu = chains(PITCH_BLEND, UPPER_BODY_HZ)[1:]
+    tp, tu, tw = chains(PITCH_BLEND, upper_body=True)[1:]
     print("takeoff ik " + " ".join(PITCH_BLEND) + ":")
     rmse_row("  + --distal-motion", tp.total_force())
     rmse_row(f"    + upper body {UPPER_BODY_HZ:g} Hz", tu.total_force())
+    rmse_row(f"    + push {UPPER_BODY_PUSH_HZ:g} Hz", tw.total_force())
     second = (time >= LANDING2[0] - 1e-9) & (time <= LANDING2[1] + 1e-9)
     out["second_landing_vertical_bw_pct"] = {}
     for label, est in (("default", de), ("distal", dd), ("trunk-first", te), ("trunk-first distal", td),
-                       ("pitch-blend distal", tp)):
+                       ("pitch-blend distal", tp), ("upper-body push", tw)):
         out[f"{label}_by_phase"] = _by_phase(est.total_force()[:, 1], meas_total[:, 1], time, bw)
         out["second_landing_vertical_bw_pct"][label] = float(
             100 * np.sqrt(np.mean((est.total_force()[second, 1] - meas_total[second, 1]) ** 2)) / bw)
@@ -329,7 +335,8 @@ def own_chain(model, masks, meas_total, bw, time_ref) -> dict:
     print(f"  second landing {LANDING2[0]:.2f}-{LANDING2[1]:.2f} s (the record ends 40 ms later, so both suffer the "
           f"filter's end effects): vertical default {sl['default']:.1f}, --distal-motion {sl['distal']:.1f}, "
           f"trunk-first {sl['trunk-first']:.1f}, trunk-first with --distal-motion {sl['trunk-first distal']:.1f}, "
-          f"with the pitch blend too {sl['pitch-blend distal']:.1f} % BW")
+          f"with the pitch blend too {sl['pitch-blend distal']:.1f}, with the upper body's push cutoff too "
+          f"{sl['upper-body push']:.1f} % BW")
     # the bandwidth floor by phase: the plates' own force low-passed at the vertical CoM cutoff the default chose
     fc_y = float(info.cutoff_hz[1])
     plates_lp = _lowpassed(meas_total[:, 1], time, fc_y)

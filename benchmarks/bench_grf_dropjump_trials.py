@@ -15,7 +15,7 @@ model file from ``takeoff model import``). With no trial given, DJ1 of ../shared
 - a third subject (92.9 kg): data/grf/OpenCapUnfiltered (MarkerData/DJ1.trc, DJ4.trc, DJ5.trc with ID/DJn_grf.mot as
   they are, Models/optimized_scale_and_markers.osim imported without its ForceSet).
 
-For each trial, six chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
+For each trial, seven chains, each run as a user runs it (takeoff ik, then takeoff id --estimate-grf iterative
 --grf ... --compare-window, figures from its summary JSON):
 
   default            takeoff ik --cutoff auto
@@ -26,6 +26,8 @@ For each trial, six chains, each run as a user runs it (takeoff ik, then takeoff
                      whole-body fit)
   +upper body 1 Hz   the same + takeoff id --upper-body-cutoff 1 (the trunk's, head's and arms' share of the CoM
                      along X and Z low-passed at 1 Hz; the vertical is that of the chain before)
+  +push 4 Hz         the same + takeoff id --upper-body-push-cutoff 4 (their vertical share low-passed at 4 Hz in
+                     the push, from 100 ms after touchdown to 100 ms before the lift-off; X and Z as before)
 
 Window: the first contact on the plates (total vertical force > 20 N), from 30 ms after touchdown to 20 ms before
 release, as DJ1's 1.45-2.14 s is to its plates' 1.42-2.16 s. RMSE of the total GRF per axis in % body weight
@@ -50,9 +52,11 @@ from bench_grf_dropjump import PITCH_BLEND, TRUNK_FIRST  # noqa: E402
 from bench_id_vs_opensim import DATA, dropjump_model  # noqa: E402
 
 UPPER_BODY = ("--upper-body-cutoff", "1")
+UPPER_BODY_PUSH = UPPER_BODY + ("--upper-body-push-cutoff", "4")
 CHAINS = (("default", [], None, ()), ("distal", [], [], ()), ("trunk first", TRUNK_FIRST, None, ()),
           ("trunk first+distal", TRUNK_FIRST, TRUNK_FIRST, ()), ("pitch blend+distal", PITCH_BLEND, PITCH_BLEND, ()),
-          ("+upper body 1 Hz", PITCH_BLEND, PITCH_BLEND, UPPER_BODY))
+          ("+upper body 1 Hz", PITCH_BLEND, PITCH_BLEND, UPPER_BODY),
+          ("+push 4 Hz", PITCH_BLEND, PITCH_BLEND, UPPER_BODY_PUSH))
 
 
 def contact_window(grf: Path, threshold_n: float = 20.0) -> tuple[float, float]:

@@ -132,7 +132,8 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     run trunk first (takeoff ik --arms-after-trunk --shoulder-blade-markers R_Shoulder,L_Shoulder) 9.6 %
     vertical, X 11.3, Z 5.5; with --trunk-pitch-crossover 5 as well 8.9 %, X 11.0, Z 5.4; and with
     takeoff id --upper-body-cutoff 1 (the upper body's share of the CoM along X and Z at 1 Hz) X 6.0, Z 3.3, the
-    vertical unchanged. Bad input: other frames, no estimate, an upper-body cutoff above half the frame rate."""
+    vertical unchanged; with --upper-body-push-cutoff 4 too (its vertical share at 4 Hz in the push) vertical 8.2,
+    X and Z unchanged. Bad input: other frames, no estimate, an upper-body cutoff above half the frame rate."""
     import json
 
     from cli import main as takeoff_main
@@ -155,7 +156,9 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     for label, motion, extra in (("default", q_auto, []), ("distal", q_auto, ["--distal-motion", str(q_raw)]),
                                  ("trunk_first", tf_auto, ["--distal-motion", str(tf_raw)]),
                                  ("pitch_blend", pb_auto, ["--distal-motion", str(pb_raw)]),
-                                 ("upper_body", pb_auto, ["--distal-motion", str(pb_raw), "--upper-body-cutoff", "1"])):
+                                 ("upper_body", pb_auto, ["--distal-motion", str(pb_raw), "--upper-body-cutoff", "1"]),
+                                 ("push", pb_auto, ["--distal-motion", str(pb_raw), "--upper-body-cutoff", "1",
+                                                    "--upper-body-push-cutoff", "4"])):
         summ = tmp_path / f"{label}.json"
         assert takeoff_main(["id", "--model", str(mj), "--motion", str(motion), "--grf", str(dropjump / "DJ1_grf.mot"),
                              "--estimate-grf", "iterative", "--compare-window", str(WHOLE[0]), str(WHOLE[1]),
@@ -163,6 +166,7 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
         s = json.loads(summ.read_text())
         figs[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
     assert s["distal_motion"] == str(pb_raw) and s["upper_body_cutoff_hz"] == 1.0
+    assert s["upper_body_push_cutoff_hz"] == 4.0 and s["upper_body_push_window_s"]["after_touchdown"] == 0.1
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
           f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
     # measured 10.4 / 10.6 / 6.9
@@ -178,6 +182,9 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert figs["upper_body"][1] == pytest.approx(figs["pitch_blend"][1], abs=1e-6)
     assert figs["upper_body"][0] < 7.0 and figs["upper_body"][0] < figs["pitch_blend"][0] - 3.5
     assert figs["upper_body"][2] < 4.0 and figs["upper_body"][2] < figs["pitch_blend"][2] - 1.5
+    # its vertical share at 4 Hz in the push as well: measured 6.0 / 8.2 / 3.3, X and Z unchanged
+    assert figs["push"][1] < 8.5 and figs["push"][1] < figs["upper_body"][1] - 0.5
+    np.testing.assert_allclose(figs["push"][::2], figs["upper_body"][::2], atol=1e-6)
     # bad input: a distal motion of other frames, or no estimate to use it for: the file is named
     table = read_storage(q_raw)
     short = tmp_path / "short.mot"
@@ -194,6 +201,11 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert takeoff_main(base + ["--estimate-grf", "iterative", "--upper-body-cutoff", "80"]) == 1
     err = capsys.readouterr().err
     assert str(q_auto) in err and "half the frame rate" in err
+    assert takeoff_main(base + ["--upper-body-push-cutoff", "4"]) == 1
+    assert "--upper-body-push-cutoff needs --estimate-grf" in capsys.readouterr().err
+    assert takeoff_main(base + ["--estimate-grf", "iterative", "--upper-body-push-cutoff", "-1"]) == 1
+    err = capsys.readouterr().err
+    assert str(q_auto) in err and "--upper-body-push-cutoff" in err
 
 
 def test_held_out_trials_window_rule_gives_the_issues_window_on_dj1(dropjump, tmp_path):

@@ -231,6 +231,78 @@ def test_com_consistent_kinematics_with_a_slow_upper_body():
             com_consistent_kinematics(model, sway, q, qd, qdd, t, upper_body_cutoff=bad)
 
 
+def test_push_weight():
+    """push_weight: per run of contact frames, 0 for the first 100 ms and the last 100 ms, 1 in between but for
+    30 ms raised-cosine ramps inside; 0 out of contact; a run too short has no push; each run on its own."""
+    from takeoff.dynamics.com_filter import push_weight
+
+    t = np.round(np.arange(300) * 0.01, 10)
+    on = ((t >= 0.50) & (t <= 1.10)) | ((t >= 1.50) & (t <= 1.65)) | (t >= 2.20)
+    w = push_weight(t, on)
+    assert np.all((w >= 0) & (w <= 1))
+    np.testing.assert_array_equal(w[~on], 0.0)
+    run = (t >= 0.50) & (t <= 1.10)
+    np.testing.assert_array_equal(w[run & ((t <= 0.60) | (t >= 1.00))], 0.0)   # the impact and the release
+    np.testing.assert_array_equal(w[(t >= 0.63) & (t <= 0.97)], 1.0)          # the push
+    ramp_in = (t > 0.60) & (t < 0.63)
+    assert np.all(np.diff(w[ramp_in]) > 0) and np.all((w[ramp_in] > 0) & (w[ramp_in] < 1))
+    np.testing.assert_allclose(w[np.isclose(t, 0.61) | np.isclose(t, 0.62)], [0.25, 0.75], atol=1e-9)
+    np.testing.assert_allclose(w[(t > 0.60) & (t < 0.63)], w[(t > 0.97) & (t < 1.00)][::-1], atol=1e-12)
+    np.testing.assert_array_equal(w[(t >= 1.50) & (t <= 1.65)], 0.0)         # 150 ms: no push
+    late = t >= 2.20                                                            # runs to the record's end
+    np.testing.assert_array_equal(w[late & ((t <= 2.30) | (t >= 2.89))], 0.0)
+    np.testing.assert_array_equal(w[(t >= 2.33) & (t <= 2.86)], 1.0)
+    np.testing.assert_array_equal(push_weight(t, np.zeros(300, bool)), 0.0)
+
+
+def test_com_consistent_kinematics_with_a_slow_upper_body_in_the_push():
+    """upper_body_push_cutoff: the upper body's share of the CoM along the normal axis y is low-passed at that
+    cutoff, weighted by push_weight of the contact frames: y's position, velocity and acceleration change by
+    exactly w (m_u / m) (d(c_u; cutoff) - d(c_u; usual)), x and z not at all, nothing at the impact or out of
+    contact; an 8 Hz bob of a forward-leaning trunk leaves the vertical CoM acceleration in the push and stays at
+    the impact. Refused: no contact frames, a cutoff outside 0 .. half the frame rate."""
+    from takeoff.dynamics.com_filter import (bodies_com, com_consistent_kinematics, com_trajectory, push_weight,
+                                             upper_body_joints)
+    from takeoff.kinematics.filtering import derivatives
+    from takeoff.model import load_model
+
+    model = load_model()
+    t, q, qd, qdd = toy_motion(model, n=200, seed=5)
+    pitch = model.coordinate_names.index("L5_S1_Flex_Ext")
+    for x in (q, qd, qdd):
+        x[:, pitch] = 0.0
+    q[:, pitch] = -0.6                                                  # rad: leaning forward
+    bob = q.copy()
+    bob[:, pitch] += 0.05 * np.sin(2 * np.pi * 8.0 * t)
+    on = (t >= 0.30) & (t <= 1.60)
+    contact = np.stack([on, on], axis=1)
+    w = push_weight(t, on)
+    plain = com_consistent_kinematics(model, bob, q, qd, qdd, t, cutoff=12.0)
+    slow = com_consistent_kinematics(model, bob, q, qd, qdd, t, cutoff=12.0, contact=contact,
+                                     upper_body_push_cutoff=4.0)
+    c_u, m_u = bodies_com(model, bob, upper_body_joints(model))
+    p0, v0, a0 = com_trajectory(model, *plain[:3])
+    p1, v1, a1 = com_trajectory(model, *slow[:3])
+    d = [w * (m_u / model.mass) * (x - y) for x, y in zip(derivatives(c_u[:, 1], t, 4.0),
+                                                          derivatives(c_u[:, 1], t, 12.0))]
+    for got, base, add in ((p1, p0, d[0]), (v1, v0, d[1]), (a1, a0, d[2])):
+        np.testing.assert_allclose(got[:, 1], base[:, 1] + add, atol=1e-8)
+        np.testing.assert_allclose(got[:, [0, 2]], base[:, [0, 2]], atol=1e-10)
+    np.testing.assert_allclose(a1[w == 0, 1], a0[w == 0, 1], atol=1e-10)
+    # the bob's share of the vertical CoM acceleration: gone in the push, kept at the impact
+    _, _, a_still = com_trajectory(model, *com_consistent_kinematics(model, q, q, qd, qdd, t, cutoff=12.0)[:3])
+    push, impact = w == 1, (t >= 0.30) & (t <= 0.40)
+    swing = np.abs(a0[:, 1] - a_still[:, 1])
+    assert swing[push].max() > 0.5 and swing[impact].max() > 0.5        # m/s^2: the bob is seen without it
+    assert np.abs(a1[push, 1] - a_still[push, 1]).max() < 0.15 * swing[push].max()   # 4th order at 4 Hz: 1/17
+    np.testing.assert_allclose(a1[impact, 1], a0[impact, 1], atol=1e-10)
+    with pytest.raises(InputError, match="needs the contact frames"):
+        com_consistent_kinematics(model, bob, q, qd, qdd, t, cutoff=12.0, upper_body_push_cutoff=4.0)
+    for bad in (0.0, 50.0):
+        with pytest.raises(InputError, match="upper-body push cutoff"):
+            com_consistent_kinematics(model, bob, q, qd, qdd, t, contact=contact, upper_body_push_cutoff=bad)
+
+
 def test_com_consistent_kinematics_with_unfiltered_shanks_and_feet():
     """q_distal: in contact frames the CoM acceleration gets (a_d by central differences - a_d low-passed at the
     same cutoff) / m added, a_d the second derivative of the shanks' and feet's mass moment (default model: the

@@ -2,7 +2,7 @@
 
     takeoff id --model M --motion q.mot [--grf G.mot --grf-map 1:calcn_r,2:calcn_l]
                [--estimate-grf iterative|lstsq --grf-out EST.mot [--distal-motion Q_RAW.mot]
-                [--upper-body-cutoff HZ]]
+                [--upper-body-cutoff HZ] [--upper-body-push-cutoff HZ]]
                [--table-inclination DEG]
                [--cutoff HZ] --out id.sto [--summary-json S]
 
@@ -47,6 +47,11 @@ def register(subparsers) -> None:
                    help="GRF estimation from lab markers: the trunk's, head's and arms' share of the CoM along the "
                         "table plane (X, Z) low-passed at HZ instead of --com-cutoff (1 on lab drop jumps: the "
                         "anterior-posterior error is mostly that share); the normal force is unchanged")
+    p.add_argument("--upper-body-push-cutoff", type=float, metavar="HZ",
+                   help="GRF estimation from lab markers: the trunk's, head's and arms' share of the CoM normal to "
+                        "the table low-passed at HZ instead of --com-cutoff in the push, i.e. from 100 ms after "
+                        "each touchdown to 100 ms before the lift-off (4 on lab drop jumps: their skin markers "
+                        "ring after the landing); the impact and the release keep their bandwidth")
     p.add_argument("--release-time", type=float, help="GRF = 0 from this time on (s; default: detected)")
     p.add_argument("--table-inclination", type=float, default=0.0,
                    help="table inclination in degrees (positive: descending in +X); gravity is rotated by it")
@@ -99,19 +104,23 @@ def run_id(args) -> int:
         raise InputError("--grf-out needs --estimate-grf")
     if args.distal_motion and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
         raise InputError("--distal-motion needs --estimate-grf and a --com-cutoff (not 'off')", args.distal_motion)
-    if args.upper_body_cutoff is not None and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
-        raise InputError("--upper-body-cutoff needs --estimate-grf and a --com-cutoff (not 'off')")
+    for flag, value in (("--upper-body-cutoff", args.upper_body_cutoff),
+                        ("--upper-body-push-cutoff", args.upper_body_push_cutoff)):
+        if value is not None and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
+            raise InputError(f"{flag} needs --estimate-grf and a --com-cutoff (not 'off')")
     from takeoff.kinematics.cli import load_any_model
 
     model = load_any_model(args.model)
     time, q = read_motion(args.motion, model)
-    if args.upper_body_cutoff is not None:
-        from takeoff.kinematics.filtering import check_below_nyquist, sample_rate
+    for flag, what, value in (("--upper-body-cutoff", "upper-body cutoff", args.upper_body_cutoff),
+                              ("--upper-body-push-cutoff", "upper-body push cutoff", args.upper_body_push_cutoff)):
+        if value is not None:
+            from takeoff.kinematics.filtering import check_below_nyquist, sample_rate
 
-        try:
-            check_below_nyquist("upper-body cutoff", args.upper_body_cutoff, sample_rate(time))   # before any work
-        except InputError as exc:
-            raise InputError(f"--upper-body-cutoff: {exc.message}", args.motion) from None
+            try:
+                check_below_nyquist(what, value, sample_rate(time))   # before any work
+            except InputError as exc:
+                raise InputError(f"{flag}: {exc.message}", args.motion) from None
     q_distal = None
     if args.distal_motion:
         t_d, q_distal = read_motion(args.distal_motion, model)
@@ -156,7 +165,8 @@ def run_id(args) -> int:
             try:
                 q_e, qd_e, qdd_e, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=cut,
                                                                    q_distal=q_distal, contact=contact,
-                                                                   upper_body_cutoff=args.upper_body_cutoff)
+                                                                   upper_body_cutoff=args.upper_body_cutoff,
+                                                                   upper_body_push_cutoff=args.upper_body_push_cutoff)
             except InputError as exc:
                 if q_distal is None or exc.path is not None:
                     raise
@@ -166,6 +176,12 @@ def run_id(args) -> int:
                 summary["distal_motion"] = str(args.distal_motion)
             if args.upper_body_cutoff is not None:
                 summary["upper_body_cutoff_hz"] = float(args.upper_body_cutoff)
+            if args.upper_body_push_cutoff is not None:
+                from takeoff.dynamics.com_filter import PUSH_AFTER_TOUCHDOWN_S, PUSH_BEFORE_LIFTOFF_S, PUSH_RAMP_S
+
+                summary["upper_body_push_cutoff_hz"] = float(args.upper_body_push_cutoff)
+                summary["upper_body_push_window_s"] = {"after_touchdown": PUSH_AFTER_TOUCHDOWN_S,
+                                                       "before_liftoff": PUSH_BEFORE_LIFTOFF_S, "ramp": PUSH_RAMP_S}
             summary["com_root_shift_rms_m"] = info.shift_rms_m
         estimate = estimate_grf(model, q_e, qd_e, qdd_e, time, method=args.estimate_grf,
                                 table=table if args.grf_variant == "table" else None, mu=args.mu,

@@ -174,6 +174,18 @@ def _central_acceleration(x, time):
     return a
 
 
+def _contact_frames(contact, n: int, what: str) -> np.ndarray:
+    """(n,) bool: the frames in which a foot is on the ground, from ``contact`` (n,) or (n, 2) bool; InputError
+    naming ``what`` (the option that needs them) if it is missing or of another length."""
+    if contact is None:
+        raise InputError(f"{what} needs the contact frames (contact=...)")
+    on = np.asarray(contact, dtype=bool)
+    on = on.any(axis=1) if on.ndim == 2 else on
+    if on.shape != (n,):
+        raise InputError(f"contact has {on.shape[0]} frames, the motion {n}")
+    return on
+
+
 def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
     """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the content above ``cut`` (Hz
     per axis) of the shanks, the feet and the thighs' knee shares added to the acceleration in contact frames
@@ -183,12 +195,7 @@ def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
     q_distal = np.asarray(q_distal, dtype=float)
     if q_distal.shape != q_raw.shape:
         raise InputError(f"q_distal shape {q_distal.shape} differs from q {q_raw.shape}")
-    if contact is None:
-        raise InputError("q_distal needs the contact frames (contact=...)")
-    on = np.asarray(contact, dtype=bool)
-    on = on.any(axis=1) if on.ndim == 2 else on
-    if on.shape != (q_raw.shape[0],):
-        raise InputError(f"contact has {on.shape[0]} frames, the motion {q_raw.shape[0]}")
+    on = _contact_frames(contact, q_raw.shape[0], "q_distal")
     bad = np.flatnonzero(~np.isfinite(q_distal).all(axis=1) & np.isfinite(q_raw).all(axis=1))
     if bad.size:
         raise InputError(f"q_distal has {bad.size} frame(s) not solved (first at t = {time[bad[0]]:g} s); the "
@@ -239,6 +246,50 @@ def _with_slow_upper_body(model, q_raw, time, cut, cutoff_hz, target):
     return out
 
 
+PUSH_AFTER_TOUCHDOWN_S = 0.10   # the landing impact: the GRF's impact peak, and the upper body stopped with the legs
+PUSH_BEFORE_LIFTOFF_S = 0.10    # the release: the unloading, in which the trunk's upward acceleration ends
+PUSH_RAMP_S = 0.03              # raised-cosine ramps into and out of the push
+
+
+def push_weight(time, contact, after_touchdown=PUSH_AFTER_TOUCHDOWN_S, before_liftoff=PUSH_BEFORE_LIFTOFF_S,
+                ramp=PUSH_RAMP_S) -> np.ndarray:
+    """(n,) weight in [0, 1] of the push within each run of contact frames (contact: (n,) bool, a foot on the
+    ground; time (n,) s): 0 up to ``after_touchdown`` s after the run's first frame and from ``before_liftoff`` s
+    before its last, 1 in between except for raised-cosine ramps of ``ramp`` s at both ends inside; 0 outside
+    contact. A run shorter than after_touchdown + before_liftoff has no push."""
+    time = np.asarray(time, dtype=float)
+    on = np.asarray(contact, dtype=bool)
+    w = np.zeros(time.shape)
+
+    def rise(x):
+        return np.where(x <= 0, 0.0, np.where(x >= ramp, 1.0, 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0, ramp) / ramp)))
+
+    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
+    for k0, k1 in zip(edges[::2], edges[1::2] - 1):
+        t0, t1 = time[k0] + after_touchdown, time[k1] - before_liftoff
+        inside = np.arange(k0, k1 + 1)
+        w[inside] = rise(time[inside] - t0) * rise(t1 - time[inside])
+    return w
+
+
+def _with_slow_upper_body_push(model, q_raw, time, cut, cutoff_hz, contact, target):
+    """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the upper body's
+    (``upper_body_joints``) share along the normal axis y low-passed at ``cutoff_hz`` instead of ``cut`` (Hz per
+    axis) in the push (``push_weight`` of the contact frames): (m_upper / m) w(t) (d(c_upper; cutoff_hz) -
+    d(c_upper; cut)) added, d = takeoff's filtered derivatives; x and z are left as they are
+    (com_consistent_kinematics)."""
+    from takeoff.kinematics.filtering import check_below_nyquist, derivatives, sample_rate
+
+    time = np.asarray(time, dtype=float)
+    check_below_nyquist("upper-body push cutoff", cutoff_hz, sample_rate(time))
+    w = push_weight(time, _contact_frames(contact, q_raw.shape[0], "upper_body_push_cutoff"))
+    c_u, m_u = bodies_com(model, q_raw, upper_body_joints(model))
+    slow, usual = derivatives(c_u[:, 1], time, cutoff_hz), derivatives(c_u[:, 1], time, cut[1])
+    out = list(target)
+    out[1] = tuple(t + (m_u / model.mass) * w * (a - b) for t, a, b in zip(target[1], slow, usual))
+    return out
+
+
 def _cutoffs(c_raw, rate, cutoff):
     if cutoff is None or (isinstance(cutoff, str) and cutoff == "auto"):
         from takeoff.kinematics.filtering import residual_analysis
@@ -251,7 +302,7 @@ def _cutoffs(c_raw, rate, cutoff):
 
 
 def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_distal=None, contact=None,
-                              upper_body_cutoff=None):
+                              upper_body_cutoff=None, upper_body_push_cutoff=None):
     """Shift the root translations of (q, qd, qdd) so that the model CoM follows the CoM of ``q_raw``
     low-passed at ``cutoff`` (Hz: a number, three numbers for x, y, z, or 'auto' = Winter's residual analysis
     per axis). q_raw: (n, nq) unfiltered (or lightly filtered) coordinates; q, qd, qdd: the filtered ones used
@@ -284,7 +335,20 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     of three subjects X 14.9 -> 9.3 % (seven jumps of two subjects) and 16.1 -> 12.6 % (three of a third), lower
     on nine of the ten, Z lower on all ten (benchmarks/bench_grf_dropjump*.py). Meant for lab markers; which
     artefact it is (thorax skin, shoulder blades, the arms' soft tissue, the model's mass distribution) the data
-    cannot tell apart. What the upper body's horizontal motion really does above the cutoff is lost."""
+    cannot tell apart. What the upper body's horizontal motion really does above the cutoff is lost.
+
+    upper_body_push_cutoff: Hz, or None; needs ``contact``. Given, the upper body's share of the CoM along the
+    normal axis y is low-passed at this cutoff instead, weighted by ``push_weight`` of the contact frames: in each
+    contact's push, from 100 ms after its first frame to 100 ms before its last (30 ms ramps inside), not at the
+    landing impact (the upper body stops with the legs, fast) or the release (the unloading, in which the trunk's
+    upward acceleration ends). Positions and velocities get the same weighted share, so at the ramps the three are
+    consistent only to within it. On lab drop jumps the trunk's skin markers (C7, the sternum) ring for the whole
+    push after the landing, at about 8 Hz, while the plates' push is smooth; over the whole trial the same low-pass
+    costs the impact (see upper_body_cutoff above for the horizontal axes). At 4 Hz (chosen on DJ1 from 3 / 4 / 5 /
+    6 / 8 Hz with the windows set beforehand) the vertical GRF RMSE goes 8.9 -> 8.2 % BW on DJ1 (push 6.0 -> 4.5)
+    and lower on all ten other jumps of three subjects: 12.2 -> 11.3 % on seven of two subjects, 20.8 -> 19.0 % on
+    three of a third (benchmarks/bench_grf_dropjump*.py). Meant for lab markers; what the upper body's vertical
+    motion really does above the cutoff in the push is lost."""
     from takeoff.kinematics.filtering import derivatives, sample_rate
 
     q_raw = np.asarray(q_raw, dtype=float)
@@ -297,6 +361,8 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     target = [derivatives(c_raw[:, k], time, cut[k]) for k in range(3)]
     if upper_body_cutoff is not None:
         target = _with_slow_upper_body(model, q_raw, time, cut, float(upper_body_cutoff), target)
+    if upper_body_push_cutoff is not None:
+        target = _with_slow_upper_body_push(model, q_raw, time, cut, float(upper_body_push_cutoff), contact, target)
     if q_distal is not None:
         target = _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target)
     c_f = np.stack([t[0] for t in target], axis=1)
