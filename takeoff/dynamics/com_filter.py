@@ -229,18 +229,20 @@ def upper_body_joints(model) -> list[int]:
     return [int(j) for j in pm.subtrees[top]]
 
 
-def _with_slow_upper_body(model, q_raw, time, cut, cutoff_hz, target):
+def _with_slow_upper_body(model, q_raw, time, cut, cutoff_hz, target, axes=(0, 2), weight=1.0,
+                          what="upper-body cutoff"):
     """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the upper body's
-    (``upper_body_joints``) share along x and z low-passed at ``cutoff_hz`` instead of ``cut`` (Hz per axis):
-    (m_upper / m) (d(c_upper; cutoff_hz) - d(c_upper; cut)) added, d = takeoff's filtered derivatives. The normal
-    axis (y) is left as it is (com_consistent_kinematics)."""
+    (``upper_body_joints``) share along ``axes`` (default x and z) low-passed at ``cutoff_hz`` instead of ``cut``
+    (Hz per axis): weight (m_upper / m) (d(c_upper; cutoff_hz) - d(c_upper; cut)) added, d = takeoff's filtered
+    derivatives, weight a number or (n,) (``push_weight``). The other axes are left as they are
+    (com_consistent_kinematics). ``what`` names the cutoff in the range check's error."""
     from takeoff.kinematics.filtering import check_below_nyquist, derivatives, sample_rate
 
-    check_below_nyquist("upper-body cutoff", cutoff_hz, sample_rate(np.asarray(time, dtype=float)))
+    check_below_nyquist(what, cutoff_hz, sample_rate(np.asarray(time, dtype=float)))
     c_u, m_u = bodies_com(model, q_raw, upper_body_joints(model))
-    share = m_u / model.mass
+    share = weight * m_u / model.mass
     out = list(target)
-    for k in (0, 2):
+    for k in axes:
         slow, usual = derivatives(c_u[:, k], time, cutoff_hz), derivatives(c_u[:, k], time, cut[k])
         out[k] = tuple(t + share * (a - b) for t, a, b in zip(target[k], slow, usual))
     return out
@@ -270,24 +272,6 @@ def push_weight(time, contact, after_touchdown=PUSH_AFTER_TOUCHDOWN_S, before_li
         inside = np.arange(k0, k1 + 1)
         w[inside] = rise(time[inside] - t0) * rise(t1 - time[inside])
     return w
-
-
-def _with_slow_upper_body_push(model, q_raw, time, cut, cutoff_hz, contact, target):
-    """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the upper body's
-    (``upper_body_joints``) share along the normal axis y low-passed at ``cutoff_hz`` instead of ``cut`` (Hz per
-    axis) in the push (``push_weight`` of the contact frames): (m_upper / m) w(t) (d(c_upper; cutoff_hz) -
-    d(c_upper; cut)) added, d = takeoff's filtered derivatives; x and z are left as they are
-    (com_consistent_kinematics)."""
-    from takeoff.kinematics.filtering import check_below_nyquist, derivatives, sample_rate
-
-    time = np.asarray(time, dtype=float)
-    check_below_nyquist("upper-body push cutoff", cutoff_hz, sample_rate(time))
-    w = push_weight(time, _contact_frames(contact, q_raw.shape[0], "upper_body_push_cutoff"))
-    c_u, m_u = bodies_com(model, q_raw, upper_body_joints(model))
-    slow, usual = derivatives(c_u[:, 1], time, cutoff_hz), derivatives(c_u[:, 1], time, cut[1])
-    out = list(target)
-    out[1] = tuple(t + (m_u / model.mass) * w * (a - b) for t, a, b in zip(target[1], slow, usual))
-    return out
 
 
 def _cutoffs(c_raw, rate, cutoff):
@@ -362,7 +346,9 @@ def com_consistent_kinematics(model, q_raw, q, qd, qdd, time, cutoff="auto", q_d
     if upper_body_cutoff is not None:
         target = _with_slow_upper_body(model, q_raw, time, cut, float(upper_body_cutoff), target)
     if upper_body_push_cutoff is not None:
-        target = _with_slow_upper_body_push(model, q_raw, time, cut, float(upper_body_push_cutoff), contact, target)
+        w = push_weight(time, _contact_frames(contact, q_raw.shape[0], "upper_body_push_cutoff"))
+        target = _with_slow_upper_body(model, q_raw, time, cut, float(upper_body_push_cutoff), target, axes=(1,),
+                                       weight=w, what="upper-body push cutoff")
     if q_distal is not None:
         target = _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target)
     c_f = np.stack([t[0] for t in target], axis=1)
