@@ -36,6 +36,10 @@ release, as DJ1's 1.45-2.14 s is to its plates' 1.42-2.16 s. RMSE of the total G
 Last, the timing sensitivity of the last chain (a diagnosis, not a method; benchmarks/bench_grf_dropjump.py has
 it for DJ1): its vertical RMSE against the plates read 3 ms earlier, 3 and 6 ms later. At the landing impact a
 few milliseconds between the markers and the plates change the figure by points.
+
+And the momentum check of the contact (``takeoff id``'s summary ``momentum_check``, takeoff.dynamics.momentum): the
+impulse the flights before and after it demand, m (v_after - v_before) - m g T, against the plates' and the last
+chain's estimate's, with the floors it sets under the vertical RMSE (``momentum_floors``).
 """
 from __future__ import annotations
 
@@ -131,7 +135,70 @@ def run_trial(cli_main, model, model_json: Path, trc: Path, tmp: Path) -> dict:
         s = json.loads(summ.read_text())
         rows[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
     later = {f"{lag:+.0f}": rmse_plates_later(model, est, grf, window, lag / 1000) for lag in LAGS_MS}
-    return {"window_s": window, "rmse_bw_pct": rows, "last_chain_plates_read_later_ms": later}
+    return {"window_s": window, "rmse_bw_pct": rows, "last_chain_plates_read_later_ms": later,
+            "momentum": momentum_floors(model, grf, s, window)}
+
+
+def momentum_floors(model, grf: Path, summary: dict, window) -> dict | None:
+    """The momentum check of the contact holding ``window`` (the last chain's summary, takeoff.dynamics.momentum)
+    and three floors of the vertical RMSE over the window (fitted to the plates: bounds, not methods): 'momentum',
+    the plates shifted by their mean offset from the flights' momentum over the contact frames, the least RMSE of
+    any force that keeps the momentum the flights show with this mass (|offset| where the window lies in the
+    contact); 'bandwidth', the plates low-passed at the chain's vertical CoM cutoff (what a CoM low-passed there
+    can follow; --distal-motion adds content above it); 'both', the two together. And a diagnosis: the estimate's
+    vertical RMSE against the plates made consistent with the flights' momentum, by a mean force over the contact
+    ('shifted') or by a gain ('scaled': a plate gain or a body mass that is off). None if the contact has no
+    flight on one side."""
+    from takeoff.dynamics import read_grf_mot
+    from takeoff.dynamics.grf_files import resample_loads
+    from takeoff.kinematics.filtering import lowpass, sample_rate
+
+    runs = [r for r in summary["grf_estimate"]["momentum_check"]
+            if r["contact_s"][0] <= window[0] <= r["contact_s"][1]]
+    if not runs:
+        return None
+    r = runs[0]
+    te, est = read_grf_mot(Path(summary["grf_estimate"]["grf_out"]), "1:right,2:left")
+    tg, meas = read_grf_mot(grf, "1:right,2:left")
+    fy = sum(ld.force[:, 1] for ld in resample_loads(tg, meas, te).values())
+    bw = model.mass * 9.80665
+    offset = r["plates_mean_offset_bw_pct"][1] / 100 * bw
+    in_contact = (te > r["contact_s"][0]) & (te < r["contact_s"][1])
+    in_window = (te >= window[0] - 1e-9) & (te <= window[1] + 1e-9)
+
+    def rmse(f, ref=fy):
+        return float(100 * np.sqrt(np.mean((f[in_window] - ref[in_window]) ** 2)) / bw)
+
+    low = lowpass(fy, sample_rate(te), summary["com_cutoff_hz"][1])
+    est_y = sum(ld.force[:, 1] for ld in est.values())
+    gain = r["flights_impulse_Ns"][1] / r["plates_impulse_Ns"][1]
+    shift = np.where(in_contact, offset, 0.0)
+    return {"contact_s": r["contact_s"], "flights_over_plates": gain,
+            "plates_mean_offset_bw_pct": r["plates_mean_offset_bw_pct"][1],
+            "estimate_mean_offset_bw_pct": r["estimate_mean_offset_bw_pct"][1],
+            "floor_bw_pct": {"momentum": rmse(fy - shift), "bandwidth": rmse(low), "both": rmse(low - shift)},
+            "estimate_vs_plates_made_consistent_bw_pct": {"shifted": rmse(est_y, fy - shift),
+                                                          "scaled": rmse(est_y, fy * gain)}}
+
+
+def print_momentum(figs: dict) -> None:
+    """The momentum table: per trial, ``momentum_floors``' figures next to the last chain's vertical RMSE."""
+    print("\nMomentum check of the contact (takeoff.dynamics.momentum; the last chain's estimate), vertical: the "
+          "flights'\nimpulse m (v_after - v_before) - m g T over the plates'; the mean force by which the plates and "
+          "the estimate\nbreak it, % BW; floors of the vertical RMSE (fitted to the plates): momentum (any force that "
+          "keeps the\nflights' momentum with this mass), bandwidth (the plates low-passed at the vertical CoM cutoff), "
+          "both; the\nlast chain against the plates made consistent with the flights (a diagnosis, not a method)")
+    for name, r in figs.items():
+        m = r["momentum"]
+        if m is None:
+            print(f"{name:10s} no flight on both sides of the contact")
+            continue
+        f, c = m["floor_bw_pct"], m["estimate_vs_plates_made_consistent_bw_pct"]
+        print(f"{name:10s} flights/plates {m['flights_over_plates']:.3f}, "
+              f"plates {m['plates_mean_offset_bw_pct']:+5.2f} %, estimate {m['estimate_mean_offset_bw_pct']:+5.2f} %; "
+              f"floors {f['momentum']:4.1f} / "
+              f"{f['bandwidth']:4.1f} / {f['both']:4.1f}; last chain {r['rmse_bw_pct'][CHAINS[-1][0]][1]:4.1f}, "
+              f"against the plates made consistent shifted / scaled {c['shifted']:4.1f} / {c['scaled']:4.1f}")
 
 
 def main(argv=None) -> int:
@@ -163,6 +230,7 @@ def main(argv=None) -> int:
         figs["mean"] = mean
         print(f"{'mean':10s} {'':12s} " + "".join(f"{' / '.join(f'{v:4.1f}' for v in mean[label]):>22s}"
                                                for label, *_ in CHAINS))
+    print_momentum({k: v for k, v in figs.items() if k != "mean"})
     if args.json:
         Path(args.json).write_text(json.dumps(figs, indent=2))
     return 0

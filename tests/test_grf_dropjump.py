@@ -162,11 +162,34 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
         summ = tmp_path / f"{label}.json"
         assert takeoff_main(["id", "--model", str(mj), "--motion", str(motion), "--grf", str(dropjump / "DJ1_grf.mot"),
                              "--estimate-grf", "iterative", "--compare-window", str(WHOLE[0]), str(WHOLE[1]),
+                             "--grf-out", str(tmp_path / f"{label}_grf.mot"),
                              "--out", str(tmp_path / f"{label}.sto"), "--summary-json", str(summ)] + extra) == 0
         s = json.loads(summ.read_text())
         figs[label] = s["grf_estimate"]["vs_measured_in_contact"]["total"]["rmse_bw_pct"]
     assert s["distal_motion"] == str(pb_raw) and s["upper_body_cutoff_hz"] == 1.0
     assert s["upper_body_push_cutoff_hz"] == 4.0 and s["upper_body_push_window_s"]["after_touchdown"] == 0.1
+    # the momentum check of the landing contact (flights fitted before and after it): measured, the flights'
+    # vertical impulse 1.017 x the plates' (the plates 2.7 % BW below it on average), the estimate 1.3 % above
+    (mc,) = s["grf_estimate"]["momentum_check"]
+    assert mc["contact_s"][0] == pytest.approx(1.415, abs=0.011)
+    assert mc["contact_s"][1] == pytest.approx(2.175, abs=0.03)
+    assert mc["flight_fit_rms_m"] < 1e-3
+    assert mc["flights_impulse_Ns"][1] / mc["plates_impulse_Ns"][1] == pytest.approx(1.017, abs=0.004)
+    assert -3.5 < mc["plates_mean_offset_bw_pct"][1] < -2.0 and abs(mc["estimate_mean_offset_bw_pct"][1]) < 2.0
+    # the trials bench's floors from it: momentum = |the plates' offset| (the window lies in the contact),
+    # bandwidth 8.8 (the plates low-passed at the CoM's vertical cutoff), both 9.2; the estimate against the plates
+    # made consistent with the flights 8.0 (shifted) / 8.1 (scaled)
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_grf_dropjump_trials import momentum_floors
+
+    mf = momentum_floors(model, dropjump / "DJ1_grf.mot", s, WHOLE)
+    assert mf["floor_bw_pct"]["momentum"] == pytest.approx(abs(mc["plates_mean_offset_bw_pct"][1]), abs=1e-6)
+    assert 8.3 < mf["floor_bw_pct"]["bandwidth"] < 9.3 and mf["floor_bw_pct"]["both"] > mf["floor_bw_pct"]["bandwidth"]
+    consistent = mf["estimate_vs_plates_made_consistent_bw_pct"]
+    assert consistent["shifted"] < figs["push"][1] and consistent["scaled"] < figs["push"][1]
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
           f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
     # measured 10.4 / 10.6 / 6.9

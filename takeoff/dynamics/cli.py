@@ -11,7 +11,10 @@ what the muscles balance, so ``takeoff so --id`` can use it. For a coordinate dr
 spine) that is more than its own joint's moment, which OpenSim's ID reports; the summary's
 ``joint_moment_peak_abs`` gives those (``takeoff.dynamics.inverse_dynamics`` module doc).
 With ``--estimate-grf`` the GRF comes from the kinematics alone (unless ``--grf`` is also given: then the ID
-uses the measured GRF and the summary compares the estimate with it).
+uses the measured GRF and the summary compares the estimate with it). For every contact with a flight on both
+sides (a drop jump, not a take-off from a table) the summary's ``momentum_check`` gives the ground's impulse from
+the flights' parabolas, the estimate's (and the plates') and the mean force by which each breaks it
+(``takeoff.dynamics.momentum``).
 """
 from __future__ import annotations
 
@@ -77,6 +80,40 @@ def _intervals(time, mask):
             end = k if on else k - 1
             out.append([float(time[start]), float(time[end])])
             start = None
+    return out
+
+
+def _momentum_check(model, q, time, estimate, measured, table) -> list[dict]:
+    """Per contact run with a flight on both sides (takeoff.dynamics.momentum): the ground's impulse from the
+    flights' parabolas (CoM of the motion as read), the estimate's and (with --grf) the plates', and the mean
+    force by which each breaks the flights' momentum, % BW. One line per run is printed."""
+    import numpy as np
+
+    from takeoff.dynamics.com_filter import com_trajectory
+    from takeoff.dynamics.momentum import contact_momentum, impulse
+    from takeoff.errors import InputError
+
+    bw = model.mass * float(np.linalg.norm(table.gravity))
+    try:
+        runs = contact_momentum(time, com_trajectory(model, q)[0], estimate.contact, model.mass, table.gravity)
+    except InputError as exc:      # a record too short or too coarse for the flights' fits: no check, the rest stands
+        print(f"momentum check skipped: {exc.message}", file=sys.stderr)
+        return []
+    out = []
+    for run in runs:
+        j_est = impulse(time, estimate.total_force(), run)
+        item = {"contact_s": [run.start_s, run.end_s], "flight_fit_rms_m": run.fit_rms_m,
+                "flights_impulse_Ns": run.impulse_Ns.tolist(), "estimate_impulse_Ns": j_est.tolist(),
+                "estimate_mean_offset_bw_pct": (100 * run.mean_offset(j_est) / bw).tolist()}
+        line = (f"momentum check, contact {run.start_s:.3f}-{run.end_s:.3f} s: the flights give an impulse along Y "
+                f"of {run.impulse_Ns[1]:.1f} N·s, the estimate {j_est[1]:.1f}")
+        if measured is not None:
+            j_pl = impulse(time, sum(ld.force for ld in measured.values()), run)
+            item["plates_impulse_Ns"] = j_pl.tolist()
+            item["plates_mean_offset_bw_pct"] = (100 * run.mean_offset(j_pl) / bw).tolist()
+            line += f", the plates {j_pl[1]:.1f}"
+        out.append(item)
+        print(line + f" (flight fits {1000 * run.fit_rms_m:.1f} mm RMS)")
     return out
 
 
@@ -203,6 +240,7 @@ def run_id(args) -> int:
             on = tuple(args.compare_window) if args.compare_window else estimate.contact.any(axis=1)
             summary["grf_estimate"]["vs_measured_in_contact"] = grf_rmse(
                 estimate.grf, by_side, time, on, model.mass * 9.80665)
+        summary["grf_estimate"]["momentum_check"] = _momentum_check(model, q, time, estimate, measured, table)
     if measured is not None:
         result = inverse_dynamics(model, q_f, qd, qdd, grf=measured, gravity=table.gravity)
     elif estimate is not None:
