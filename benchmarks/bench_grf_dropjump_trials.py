@@ -142,9 +142,8 @@ def run_trial(cli_main, model, model_json: Path, trc: Path, tmp: Path) -> dict:
 def momentum_floors(model, grf: Path, summary: dict, window) -> dict | None:
     """The momentum check of the contact holding ``window`` (the last chain's summary, takeoff.dynamics.momentum)
     and three floors of the vertical RMSE over the window (fitted to the plates: bounds, not methods): 'momentum',
-    the plates shifted by their mean offset from the flights' momentum over the contact frames, the least RMSE of
-    any force that keeps the momentum the flights show with this mass (|offset| where the window lies in the
-    contact); 'bandwidth', the plates low-passed at the chain's vertical CoM cutoff (what a CoM low-passed there
+    the plates shifted by their mean offset from the flights' momentum over the contact frames (the least change
+    over the contact that keeps the momentum the flights show with this mass; |offset| over a window inside it); 'bandwidth', the plates low-passed at the chain's vertical CoM cutoff (what a CoM low-passed there
     can follow; --distal-motion adds content above it); 'both', the two together. And a diagnosis: the estimate's
     vertical RMSE against the plates made consistent with the flights' momentum, by a mean force over the contact
     ('shifted') or by a gain ('scaled': a plate gain or a body mass that is off). None if the contact has no

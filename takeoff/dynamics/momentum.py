@@ -13,7 +13,7 @@ a sampled force over the contact frames times the frame interval (``impulse``). 
 - a GRF estimated from kinematics: its impulse should be J (the low-pass and the contact handling can break it);
 - plates, given the body mass: their impulse should be J as well. A mismatch is a mean force that no estimate
   from the same markers and mass can have (``ContactMomentum.mean_offset``), so it sets a floor under the RMSE
-  of any such estimate against those plates.
+  over the contact of any such estimate against those plates (a constant is the least change that mends it).
 
 Measured on eleven lab drop jumps of three subjects (``benchmarks/bench_grf_dropjump_trials.py``), the flights'
 vertical impulse over the plates' is 1.017 on DJ1 of ``../shared``, 0.985-0.988 on five more jumps of the same
