@@ -105,15 +105,16 @@ def _momentum_check(model, q, time, estimate, measured, table) -> list[dict]:
         item = {"contact_s": [run.start_s, run.end_s], "flight_fit_rms_m": run.fit_rms_m,
                 "flights_impulse_Ns": run.impulse_Ns.tolist(), "estimate_impulse_Ns": j_est.tolist(),
                 "estimate_mean_offset_bw_pct": (100 * run.mean_offset(j_est) / bw).tolist()}
-        line = (f"momentum check, contact {run.start_s:.3f}-{run.end_s:.3f} s: the flights give an impulse along Y "
-                f"of {run.impulse_Ns[1]:.1f} N·s, the estimate {j_est[1]:.1f}")
+        line = (f"momentum check, contact {run.start_s:.3f}-{run.end_s:.3f} s: impulse along Y from the flights "
+                f"{run.impulse_Ns[1]:.1f} N·s, the estimate {j_est[1]:.1f} "
+                f"({item['estimate_mean_offset_bw_pct'][1]:+.1f} % BW on average)")
         if measured is not None:
             j_pl = impulse(time, sum(ld.force for ld in measured.values()), run)
             item["plates_impulse_Ns"] = j_pl.tolist()
             item["plates_mean_offset_bw_pct"] = (100 * run.mean_offset(j_pl) / bw).tolist()
-            line += f", the plates {j_pl[1]:.1f}"
+            line += f", the plates {j_pl[1]:.1f} ({item['plates_mean_offset_bw_pct'][1]:+.1f} % BW)"
         out.append(item)
-        print(line + f" (flight fits {1000 * run.fit_rms_m:.1f} mm RMS)")
+        print(line + f"; flight fits {1000 * run.fit_rms_m:.1f} mm RMS")
     return out
 
 
