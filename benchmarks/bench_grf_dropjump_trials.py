@@ -140,14 +140,15 @@ def run_trial(cli_main, model, model_json: Path, trc: Path, tmp: Path) -> dict:
 
 
 def momentum_floors(model, grf: Path, summary: dict, window) -> dict | None:
-    """The momentum check of the contact holding ``window`` (the last chain's summary, takeoff.dynamics.momentum)
-    and three floors of the vertical RMSE over the window (fitted to the plates: bounds, not methods): 'momentum',
-    the plates shifted by their mean offset from the flights' momentum over the contact frames (the least change
-    over the contact that keeps the momentum the flights show with this mass; |offset| over a window inside it); 'bandwidth', the plates low-passed at the chain's vertical CoM cutoff (what a CoM low-passed there
-    can follow; --distal-motion adds content above it); 'both', the two together. And a diagnosis: the estimate's
-    vertical RMSE against the plates made consistent with the flights' momentum, by a mean force over the contact
-    ('shifted') or by a gain ('scaled': a plate gain or a body mass that is off). None if the contact has no
-    flight on one side."""
+    """The momentum check of the contact holding ``window`` (the last chain's summary, takeoff.dynamics.momentum) and
+    three floors of the vertical RMSE over the window (fitted to the plates: bounds, not methods): 'momentum', the
+    plates shifted by their mean offset from the flights' momentum over the contact frames (the least change over
+    the contact that keeps the momentum the flights show with this mass; |offset| over a window inside it);
+    'bandwidth', the plates low-passed at the chain's vertical CoM cutoff (what a CoM low-passed there can follow;
+    --distal-motion adds content above it); 'both', the two together. And a diagnosis: the estimate's vertical RMSE
+    against the plates made consistent with the flights' momentum, by a mean force over the contact ('shifted') or
+    by a gain ('scaled': a plate gain or a body mass that is off), and scaled with the plates read 3 ms later as
+    well (the timing diagnosis, ``rmse_plates_later``). None if the contact has no flight on one side."""
     from takeoff.dynamics import read_grf_mot
     from takeoff.dynamics.grf_files import resample_loads
     from takeoff.kinematics.filtering import lowpass, sample_rate
@@ -160,6 +161,7 @@ def momentum_floors(model, grf: Path, summary: dict, window) -> dict | None:
     te, est = read_grf_mot(Path(summary["grf_estimate"]["grf_out"]), "1:right,2:left")
     tg, meas = read_grf_mot(grf, "1:right,2:left")
     fy = sum(ld.force[:, 1] for ld in resample_loads(tg, meas, te).values())
+    fy_later = sum(ld.force[:, 1] for ld in resample_loads(tg, meas, te + 0.003).values())
     bw = model.mass * 9.80665
     offset = r["plates_mean_offset_bw_pct"][1] / 100 * bw
     in_contact = (te > r["contact_s"][0]) & (te < r["contact_s"][1])
@@ -177,7 +179,8 @@ def momentum_floors(model, grf: Path, summary: dict, window) -> dict | None:
             "estimate_mean_offset_bw_pct": r["estimate_mean_offset_bw_pct"][1],
             "floor_bw_pct": {"momentum": rmse(fy - shift), "bandwidth": rmse(low), "both": rmse(low - shift)},
             "estimate_vs_plates_made_consistent_bw_pct": {"shifted": rmse(est_y, fy - shift),
-                                                          "scaled": rmse(est_y, fy * gain)}}
+                                                          "scaled": rmse(est_y, fy * gain),
+                                                          "scaled_read_3_ms_later": rmse(est_y, fy_later * gain)}}
 
 
 def print_momentum(figs: dict) -> None:
@@ -186,7 +189,8 @@ def print_momentum(figs: dict) -> None:
           "flights'\nimpulse m (v_after - v_before) - m g T over the plates'; the mean force by which the plates and "
           "the estimate\nbreak it, % BW; floors of the vertical RMSE (fitted to the plates): momentum (any force that "
           "keeps the\nflights' momentum with this mass), bandwidth (the plates low-passed at the vertical CoM cutoff), "
-          "both; the\nlast chain against the plates made consistent with the flights (a diagnosis, not a method)")
+          "both; the\nlast chain against the plates made consistent with the flights (a diagnosis, not a method)"
+          ", also read 3 ms later")
     for name, r in figs.items():
         m = r["momentum"]
         if m is None:
@@ -197,7 +201,8 @@ def print_momentum(figs: dict) -> None:
               f"plates {m['plates_mean_offset_bw_pct']:+5.2f} %, estimate {m['estimate_mean_offset_bw_pct']:+5.2f} %; "
               f"floors {f['momentum']:4.1f} / "
               f"{f['bandwidth']:4.1f} / {f['both']:4.1f}; last chain {r['rmse_bw_pct'][CHAINS[-1][0]][1]:4.1f}, "
-              f"against the plates made consistent shifted / scaled {c['shifted']:4.1f} / {c['scaled']:4.1f}")
+              f"against the plates made consistent shifted / scaled {c['shifted']:4.1f} / {c['scaled']:4.1f}, "
+              f"scaled and read 3 ms later {c['scaled_read_3_ms_later']:4.1f}")
 
 
 def main(argv=None) -> int:

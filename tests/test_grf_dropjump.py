@@ -178,7 +178,7 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert -3.5 < mc["plates_mean_offset_bw_pct"][1] < -2.0 and abs(mc["estimate_mean_offset_bw_pct"][1]) < 2.0
     # the trials bench's floors from it: momentum = |the plates' offset| (the window lies in the contact),
     # bandwidth 8.8 (the plates low-passed at the CoM's vertical cutoff), both 9.2; the estimate against the plates
-    # made consistent with the flights 8.0 (shifted) / 8.1 (scaled)
+    # made consistent with the flights 8.0 (shifted) / 8.1 (scaled), 5.5 scaled and read 3 ms later
     import sys
     from pathlib import Path
 
@@ -190,6 +190,7 @@ def test_distal_motion_chain_via_cli(dj, dropjump, tmp_path, capsys):
     assert 8.3 < mf["floor_bw_pct"]["bandwidth"] < 9.3 and mf["floor_bw_pct"]["both"] > mf["floor_bw_pct"]["bandwidth"]
     consistent = mf["estimate_vs_plates_made_consistent_bw_pct"]
     assert consistent["shifted"] < figs["push"][1] and consistent["scaled"] < figs["push"][1]
+    assert consistent["scaled_read_3_ms_later"] < consistent["scaled"] - 1.5      # measured 5.5
     print(f"vertical % BW: default {figs['default'][1]:.1f}, --distal-motion {figs['distal'][1]:.1f}, with both IKs "
           f"--arms-after-trunk {figs['trunk_first'][1]:.1f}")
     # measured 10.4 / 10.6 / 6.9
