@@ -72,15 +72,9 @@ def register(subparsers) -> None:
 
 def _intervals(time, mask):
     """[[t_start, t_end], ...] s of the True runs of ``mask`` (n,)."""
-    out, start = [], None
-    for k, on in enumerate(mask):
-        if on and start is None:
-            start = k
-        if start is not None and (not on or k == len(mask) - 1):
-            end = k if on else k - 1
-            out.append([float(time[start]), float(time[end])])
-            start = None
-    return out
+    from takeoff.dynamics.com_filter import true_runs
+
+    return [[float(time[a]), float(time[b])] for a, b in true_runs(mask)]
 
 
 def _momentum_check(model, q, time, estimate, measured, table) -> list[dict]:
@@ -99,17 +93,19 @@ def _momentum_check(model, q, time, estimate, measured, table) -> list[dict]:
     except InputError as exc:      # a record too short or too coarse for the flights' fits: no check, the rest stands
         print(f"momentum check skipped: {exc.message}", file=sys.stderr)
         return []
+    est_force = estimate.total_force()
+    plates_force = None if measured is None else sum(ld.force for ld in measured.values())
     out = []
     for run in runs:
-        j_est = impulse(time, estimate.total_force(), run)
+        j_est = impulse(time, est_force, run)
         item = {"contact_s": [run.start_s, run.end_s], "flight_fit_rms_m": run.fit_rms_m,
                 "flights_impulse_Ns": run.impulse_Ns.tolist(), "estimate_impulse_Ns": j_est.tolist(),
                 "estimate_mean_offset_bw_pct": (100 * run.mean_offset(j_est) / bw).tolist()}
         line = (f"momentum check, contact {run.start_s:.3f}-{run.end_s:.3f} s: impulse along Y from the flights "
                 f"{run.impulse_Ns[1]:.1f} N·s, the estimate {j_est[1]:.1f} "
                 f"({item['estimate_mean_offset_bw_pct'][1]:+.1f} % BW on average)")
-        if measured is not None:
-            j_pl = impulse(time, sum(ld.force for ld in measured.values()), run)
+        if plates_force is not None:
+            j_pl = impulse(time, plates_force, run)
             item["plates_impulse_Ns"] = j_pl.tolist()
             item["plates_mean_offset_bw_pct"] = (100 * run.mean_offset(j_pl) / bw).tolist()
             line += f", the plates {j_pl[1]:.1f} ({item['plates_mean_offset_bw_pct'][1]:+.1f} % BW)"

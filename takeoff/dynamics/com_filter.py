@@ -186,6 +186,12 @@ def _contact_frames(contact, n: int, what: str) -> np.ndarray:
     return on
 
 
+def true_runs(mask) -> list[tuple[int, int]]:
+    """(first, last) frame index of each run of True in ``mask`` (n,) bool, in order (contact runs, flights)."""
+    edges = np.flatnonzero(np.diff(np.r_[0, np.asarray(mask, dtype=bool).astype(int), 0]))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
+
+
 def _with_distal_impact(model, q_distal, contact, q_raw, time, cut, target):
     """``target`` (per axis: CoM position, velocity, acceleration, each (n,)) with the content above ``cut`` (Hz
     per axis) of the shanks, the feet and the thighs' knee shares added to the acceleration in contact frames
@@ -266,8 +272,7 @@ def push_weight(time, contact, after_touchdown=PUSH_AFTER_TOUCHDOWN_S, before_li
     def rise(x):
         return np.where(x <= 0, 0.0, np.where(x >= ramp, 1.0, 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0, ramp) / ramp)))
 
-    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
-    for k0, k1 in zip(edges[::2], edges[1::2] - 1):
+    for k0, k1 in true_runs(on):
         t0, t1 = time[k0] + after_touchdown, time[k1] - before_liftoff
         inside = np.arange(k0, k1 + 1)
         w[inside] = rise(time[inside] - t0) * rise(t1 - time[inside])

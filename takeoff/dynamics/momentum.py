@@ -75,15 +75,14 @@ def contact_momentum(time, com, contact, mass: float, gravity, flight_s: float =
     may not fall in a flight window); contact (n,) or (n, 2) bool, a foot on the ground; mass kg; gravity (3,)
     m/s^2. Runs without such flights (a clip that starts or ends in contact, a take-off from a table) are left
     out, so the list may be empty."""
+    from takeoff.dynamics.com_filter import _contact_frames, true_runs
+
     time = np.asarray(time, dtype=float)
     com = np.asarray(com, dtype=float)
     n = time.shape[0]
     if com.shape != (n, 3):
         raise InputError(f"CoM has shape {com.shape}, expected ({n}, 3) for {n} frames")
-    on = np.asarray(contact, dtype=bool)
-    on = on.any(axis=1) if on.ndim == 2 else on
-    if on.shape != (n,):
-        raise InputError(f"contact has {on.shape[0]} frames, the CoM {n}")
+    on = _contact_frames(contact, n, "the momentum check")
     if n < 3 or not np.all(np.diff(time) > 0):
         raise InputError("the momentum check needs at least 3 frames on an increasing time")
     dt = float(np.mean(np.diff(time)))
@@ -91,9 +90,8 @@ def contact_momentum(time, com, contact, mass: float, gravity, flight_s: float =
     if width < 3:
         raise InputError(f"flight window {flight_s} s holds {width} frames at {1 / dt:g} Hz: at least 3 needed")
     g = np.asarray(gravity, dtype=float).reshape(3)
-    edges = np.flatnonzero(np.diff(np.r_[0, on.astype(int), 0]))
     out = []
-    for k0, k1 in zip(edges[::2], edges[1::2] - 1):
+    for k0, k1 in true_runs(on):
         before = np.arange(k0 - skip - width, k0 - skip)
         after = np.arange(k1 + 1 + skip, k1 + 1 + skip + width)
         if before[0] < 0 or after[-1] >= n:
