@@ -208,10 +208,12 @@ class _Design:
 def flight_noise_rms(time, y, flight, known_acc) -> float:
     """Noise level (m) of the CoM samples from the flight segments: each segment's fit has 2 free parameters
     (entry position, velocity); RMS residual with that dof correction, pooled. NaN without enough samples."""
+    from takeoff.dynamics.com_filter import true_runs
+
     t, y, flight, ka = _check(time, y, flight, known_acc)
     rss, dof = 0.0, 0.0
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], flight.astype(int), [0]])))
-    for s, e in zip(edges[::2], edges[1::2]):
+    for s, last in true_runs(flight):
+        e = last + 1
         ok = np.isfinite(y[s:e])
         if ok.sum() < 4:
             continue
