@@ -75,6 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     except TakeoffError as exc:
         print(f"takeoff {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:     # a file the command could not read or write: one line, no traceback
+        name = f"{exc.filename}: " if exc.filename is not None else ""
+        print(f"takeoff {args.command}: error: {name}{(exc.strerror or str(exc)).lower()}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

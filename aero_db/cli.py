@@ -128,12 +128,22 @@ def _import(args) -> int:
     return 0
 
 
+def check_positive(flags: dict) -> None:
+    """InputError for a negative air speed or a height / density that is not > 0 (None: not given)."""
+    from takeoff.errors import InputError
+
+    for flag, value in flags.items():
+        if value is not None and not (value >= 0 if flag == "--speed" else value > 0):
+            raise InputError(f"{flag} must be {'>= 0' if flag == '--speed' else '> 0'}; got {value:g}")
+
+
 def _export(args) -> int:
     from aero_db.csv_io import export_csv
     from takeoff.fileio import refuse_to_overwrite_input
 
     if args.db != "default":
         refuse_to_overwrite_input(args.out, [args.db])
+    check_positive({"--speed": args.speed, "--height": args.height, "--density": args.density})
     db = open_database(args.db)
     export_csv(db, args.out, args.speed, args.height, args.density)
     print(f"wrote {args.out}: {db.n_postures * len(db.part_names)} rows")
@@ -202,6 +212,7 @@ def _query(args) -> int:
     from aero_db.loads import air_density
 
     angles = parse_angles(args.angles)
+    check_positive({"--speed": args.speed, "--height": args.height, "--density": args.density})
     density = args.density if args.density is not None else air_density(args.altitude, args.temperature)
     db = open_database(args.db)
     out = query_posture(db, angles, args.speed, args.height, density)

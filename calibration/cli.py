@@ -72,11 +72,11 @@ def _size(text: str):
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
-    from calibration.dlt import calibrate_cameras
+    from calibration.dlt import calibrate_cameras, calibration_warnings
     from calibration.io_points import read_frame_csv, read_image_points_csv
     from calibration.io_toml import save_cameras_toml
     from takeoff.errors import InputError
-    from takeoff.fileio import refuse_to_overwrite_input
+    from takeoff.fileio import check_outputs
 
     frame = read_frame_csv(args.frame)
     image_points, paths = {}, {}
@@ -88,12 +88,16 @@ def run_calibrate(args: argparse.Namespace) -> int:
             raise InputError(f"--points: camera {name} given twice")
         paths[name] = Path(file)
         image_points[name] = read_image_points_csv(file)
-    refuse_to_overwrite_input(args.out, [args.frame, *paths.values()])
+    check_outputs({"--out": args.out}, inputs=[args.frame, *paths.values()])
     cameras, reports = calibrate_cameras(frame, image_points, _size(args.image_size), args.lens_distortion, paths)
     rms = max(r.rms_px for r in reports.values())
     save_cameras_toml(cameras, args.out, error_px=rms)
+    warnings = calibration_warnings(reports, args.frame)
+    for w in warnings:
+        print(f"takeoff calibrate: warning: {w}", file=sys.stderr)
     if args.json:
-        print(json.dumps({"out": str(args.out), "cameras": {k: r.to_dict() for k, r in reports.items()}}, indent=1))
+        print(json.dumps({"out": str(args.out), "cameras": {k: r.to_dict() for k, r in reports.items()},
+                          "warnings": warnings}, indent=1))
     else:
         for k, r in reports.items():
             d = r.to_dict()
@@ -113,18 +117,17 @@ def run_triangulate(args: argparse.Namespace) -> int:
     from calibration import ZUP_TO_YUP, load_cameras, save_cameras_toml, transform_world, triangulate
     from calibration.io_points import write_points_csv
     from takeoff.errors import InputError, TakeoffError
-    from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
+    from takeoff.fileio import atomic_write_text, check_outputs
     from takeoff.keypoints import load_keypoints
     from takeoff.opensim_files import write_trc
 
+    check_outputs({"--out": args.out, "--csv": args.csv, "--summary-json": args.summary_json,
+                   "--refined-cameras": args.refined_cameras}, inputs=[args.cameras, *args.keypoints])
     cameras = load_cameras(args.cameras)
     up = args.up if args.up != "auto" else ("z" if args.cameras.name.lower().endswith((".qca.txt", ".qca")) else "y")
     if up == "z":
         cameras = transform_world(cameras, ZUP_TO_YUP)
     series = load_keypoints(args.keypoints if len(args.keypoints) > 1 else args.keypoints[0], args.skeleton)
-    outputs = [p for p in (args.out, args.csv, args.summary_json, args.refined_cameras) if p is not None]
-    for out in outputs:
-        refuse_to_overwrite_input(out, [args.cameras, *args.keypoints])
     if args.refined_cameras and not args.refine_orientations:
         raise InputError("--refined-cameras needs --refine-orientations")
     settings = dict(min_confidence=args.min_confidence, max_reprojection_px=args.max_reprojection_px,
@@ -145,6 +148,13 @@ def run_triangulate(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     result = triangulate(series, cameras, **settings)
     elapsed = time.perf_counter() - start
+    no_keypoints = _cameras_without_keypoints(cameras, series, args.keypoints)
+    for cam, why in no_keypoints.items():
+        print(f"takeoff triangulate: warning: camera {cam} of the calibration: {why}; triangulated without it",
+              file=sys.stderr)
+    for cam in result.cameras_without_data:
+        print(f"takeoff triangulate: warning: camera {cam}: {series[cam].source} has no keypoint with confidence >= "
+              f"{args.min_confidence:g} (all missing or NaN); triangulated without it", file=sys.stderr)
     fps = args.fps or 60.0
     t = np.arange(result.points.shape[0]) / fps
     write_trc(args.out, t, result.keypoint_names, result.points)
@@ -152,13 +162,14 @@ def run_triangulate(args: argparse.Namespace) -> int:
         write_points_csv(args.csv, t, result.keypoint_names, result.points)
     s = result.summary
     s.update({"calibration": str(args.cameras), "world_up_in_calibration": up, "fps": fps,
-              "triangulation_seconds": round(elapsed, 4)})
+              "triangulation_seconds": round(elapsed, 4), "calibration_cameras_without_keypoints": no_keypoints})
     if refinement is not None:
         s["orientation_refinement"] = refinement
     if args.summary_json:
         atomic_write_text(args.summary_json, json.dumps(s, indent=1))
     note = "" if args.fps else " (assumed 60 fps; give --fps)"
-    print(f"triangulated {s['n_frames']} frames x {s['n_keypoints']} keypoints from {len(result.camera_names)} "
+    n_cams = len(result.camera_names) - len(result.cameras_without_data)
+    print(f"triangulated {s['n_frames']} frames x {s['n_keypoints']} keypoints from {n_cams} "
           f"cameras in {elapsed:.3f} s{note}", file=sys.stderr)
     print(f"reprojection error mean {s['mean_reprojection_error_px']} px, median "
           f"{s['median_reprojection_error_px']} px; {s['n_points_triangulated']}/{s['n_points']} points, "
@@ -166,6 +177,22 @@ def run_triangulate(args: argparse.Namespace) -> int:
           + (f"; views relabelled left<->right: {s['camera_lr_swapped_frames']}" if args.lr_swap else ""))
     print(f"wrote {args.out}" + "".join(f", {p}" for p in (args.csv, args.summary_json, args.refined_cameras) if p))
     return 0
+
+
+def _cameras_without_keypoints(cameras, series, inputs) -> dict[str, str]:
+    """Camera -> why it has no keypoints, for each camera of the calibration that no keypoint input names."""
+    folders = [p for p in inputs if p.is_dir()]
+    out = {}
+    for cam in cameras:
+        if cam in series:
+            continue
+        found = [q for d in folders for q in (d / f"{cam}_json", d / cam) if q.is_dir()]
+        if found:
+            out[cam] = f"its folder {found[0]} holds no OpenPose *.json files"
+        else:
+            where = ", ".join(map(str, folders or inputs))
+            out[cam] = f"no keypoints for it in {where} (expected {cam}.csv or {cam}_json/)"
+    return out
 
 
 def _refine_orientations(series, cameras, folds: int, settings: dict) -> dict:

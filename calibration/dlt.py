@@ -214,6 +214,25 @@ def leave_one_out_3d(frame_points: Mapping[str, np.ndarray],
     return _loo_3d(frame_points, image_points_by_camera, loo)
 
 
+MAX_LOO_3D_RMS_M = 0.5   # a leave-one-out 3D error above this is no calibration (units or point names wrong)
+
+
+def calibration_warnings(reports: Mapping[str, CalibrationReport], frame_path=None) -> list[str]:
+    """What is wrong with a calibration that still could be written: a single camera (triangulation needs two)
+    or a leave-one-out 3D RMS above 0.5 m (frame.csv in mm rather than m, or point names mismatched)."""
+    out = []
+    if len(reports) == 1:
+        out.append(f"only one camera ({next(iter(reports))}) calibrated: triangulation needs at least two")
+    worst = max(reports.values(), key=lambda r: r.to_dict()["loo_3d_rms_m"] or 0.0)
+    rms = worst.to_dict()["loo_3d_rms_m"]
+    if rms is not None and rms > MAX_LOO_3D_RMS_M:
+        where = f"{frame_path}: " if frame_path is not None else ""
+        out.append(f"{where}leave-one-out 3D RMS {rms:.3g} m (camera {worst.camera}), more than "
+                   f"{MAX_LOO_3D_RMS_M:g} m: is frame.csv in mm rather than m, or do point names differ between "
+                   f"frame.csv and the image points? This calibration will not triangulate correctly")
+    return out
+
+
 def calibrate_cameras(frame_points: Mapping[str, np.ndarray],
                       image_points_by_camera: Mapping[str, Mapping[str, np.ndarray]], image_sizes=(1920, 1080),
                       lens_distortion: bool = False, paths: Mapping[str, object] | None = None

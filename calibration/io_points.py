@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.dlt import MIN_POINTS
 from takeoff.errors import InputError
 from takeoff.fileio import atomic_write_text, read_csv_rows
 
@@ -35,9 +36,26 @@ def _read_named_rows(path: str | Path, columns: tuple[str, ...], allow_empty: bo
     return out
 
 
+MAX_FRAME_COORDINATE_M = 1000.0   # control points further from the origin are taken for millimetres
+MAX_FRAME_EXTENT_M = 500.0        # ... as is a calibration object larger than this
+
+
 def read_frame_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Control points ``name,x,y,z`` (m) -> name -> (3,)."""
-    return _read_named_rows(path, ("name", "x", "y", "z"), allow_empty=False)
+    """Control points ``name,x,y,z`` (m) -> name -> (3,).
+
+    InputError naming the file for fewer than 6 points (the DLT's minimum) or coordinates implausible for
+    metres (any beyond 1000 m of the origin, or an object larger than 500 m: millimetres, most likely)."""
+    points = _read_named_rows(path, ("name", "x", "y", "z"), allow_empty=False)
+    if len(points) < MIN_POINTS:
+        raise InputError(f"has {len(points)} control points, DLT needs at least {MIN_POINTS} (name,x,y,z in "
+                         f"metres, not coplanar)", path)
+    X = np.array(list(points.values()))
+    far, extent = float(np.abs(X).max()), float((X.max(0) - X.min(0)).max())
+    if far > MAX_FRAME_COORDINATE_M or extent > MAX_FRAME_EXTENT_M:
+        raise InputError(f"control points reach {far:g} from the origin and span {extent:g}, implausible for "
+                         f"metres (expected at most {MAX_FRAME_COORDINATE_M:g} m and {MAX_FRAME_EXTENT_M:g} m); "
+                         f"are they in millimetres? frame.csv must be in metres", path)
+    return points
 
 
 def read_image_points_csv(path: str | Path) -> dict[str, np.ndarray]:

@@ -17,6 +17,7 @@ The world frame is the Qualisys lab frame (Z up, metres).
 """
 from __future__ import annotations
 
+import functools
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -28,16 +29,28 @@ from takeoff.errors import CalibrationError, InputError
 SUBPIXELS_PER_PIXEL = 64.0
 
 
-def _float(tag: ET.Element, key: str, path: Path, default: float | None = None) -> float:
+def _float(tag: ET.Element, key: str, path: Path, default: float | None = None, name: str = "?") -> float:
+    """Attribute ``key`` of ``tag`` (of camera ``name``) as a finite number; ``default`` when absent."""
     value = tag.get(key)
     if value is None:
         if default is not None:
             return default
-        raise CalibrationError(f"<{tag.tag}> of a camera lacks the attribute {key!r}", path)
+        raise CalibrationError(f"camera {name}: <{tag.tag}> lacks the attribute {key!r}", path)
     try:
-        return float(value)
+        number = float(value)
     except ValueError:
-        raise CalibrationError(f"<{tag.tag} {key}={value!r}>: expected a number", path) from None
+        raise CalibrationError(f"camera {name}: <{tag.tag} {key}={value!r}>: expected a number", path) from None
+    if not np.isfinite(number):
+        raise InputError(f"camera {name}: <{tag.tag} {key}={value!r}>: expected a finite number", path)
+    return number
+
+
+def _positive(tag: ET.Element, key: str, path: Path, name: str) -> float:
+    """Attribute ``key`` of ``tag``, which must be > 0 (a focal length)."""
+    value = _float(tag, key, path, name=name)
+    if not value > 0:
+        raise InputError(f"camera {name}: {key} must be > 0, found {tag.get(key)}", path)
+    return value
 
 
 def read_qca(path: str | Path, binning_factor: float = 1.0) -> dict[str, Camera]:
@@ -64,21 +77,24 @@ def read_qca(path: str | Path, binning_factor: float = 1.0) -> dict[str, Camera]
         tr = cam.find("transform")
         if fov is None or intr is None or tr is None:
             raise CalibrationError(f"camera {name}: expected <fov_video>, <intrinsic> and <transform>", path)
-        left, top = _float(fov, "left", path), _float(fov, "top", path)
-        w = (_float(fov, "right", path) - left + 1) / binning_factor
-        h = (_float(fov, "bottom", path) - top + 1) / binning_factor
+        num = functools.partial(_float, path=path, name=name)
+        left, top = num(fov, "left"), num(fov, "top")
+        w = (num(fov, "right") - left + 1) / binning_factor
+        h = (num(fov, "bottom") - top + 1) / binning_factor
         scale = SUBPIXELS_PER_PIXEL * binning_factor
-        fu, fv = _float(intr, "focalLengthU", path) / scale, _float(intr, "focalLengthV", path) / scale
-        cu = _float(intr, "centerPointU", path) / scale - left / binning_factor
-        cv = _float(intr, "centerPointV", path) / scale - top / binning_factor
-        skew = _float(intr, "skew", path, 0.0) / scale
+        fu, fv = (_positive(intr, key, path, name) / scale for key in ("focalLengthU", "focalLengthV"))
+        if not (w > 0 and h > 0):
+            raise InputError(f"camera {name}: <fov_video> gives an image of {w:g} x {h:g} px; expected right > "
+                             f"left and bottom > top", path)
+        cu = num(intr, "centerPointU") / scale - left / binning_factor
+        cv = num(intr, "centerPointV") / scale - top / binning_factor
+        skew = num(intr, "skew", default=0.0) / scale
         K = np.array([[fu, skew, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
-        dist = np.array([_float(intr, "radialDistortion1", path, 0.0), _float(intr, "radialDistortion2", path, 0.0),
-                         _float(intr, "tangentalDistortion1", path, 0.0),
-                         _float(intr, "tangentalDistortion2", path, 0.0),
-                         _float(intr, "radialDistortion3", path, 0.0)])
-        r = np.array([[_float(tr, f"r{i}{j}", path) for j in (1, 2, 3)] for i in (1, 2, 3)])
-        center = np.array([_float(tr, k, path) for k in "xyz"]) / 1000.0
+        dist = np.array([num(intr, k, default=0.0) for k in ("radialDistortion1", "radialDistortion2",
+                                                               "tangentalDistortion1", "tangentalDistortion2",
+                                                               "radialDistortion3")])
+        r = np.array([[num(tr, f"r{i}{j}") for j in (1, 2, 3)] for i in (1, 2, 3)])
+        center = np.array([num(tr, k) for k in "xyz"]) / 1000.0
         R = np.diag([1.0, -1.0, -1.0]) @ r
         if abs(np.linalg.det(R) - 1) > 1e-3:
             raise CalibrationError(f"camera {name}: transform r11..r33 is not a rotation matrix", path)

@@ -12,7 +12,8 @@ One table per camera::
     fisheye = false
 
 plus a ``[metadata]`` table. takeoff adds ``model = "dlt11"`` for cameras from the 11-parameter DLT (other
-readers ignore it). Tables without ``matrix`` (e.g. metadata) are skipped.
+readers ignore it). Tables with none of a camera's keys (e.g. metadata) are skipped; a camera table that lacks
+one of size, matrix, rotation, translation is an error.
 """
 from __future__ import annotations
 
@@ -27,6 +28,9 @@ from takeoff.errors import CalibrationError, InputError
 from takeoff.fileio import atomic_write_text
 
 
+CAMERA_KEYS = {"size", "matrix", "distortions", "rotation", "translation"}
+
+
 def read_toml(path: str | Path) -> dict[str, Camera]:
     """Cameras of a Pose2Sim/Anipose/Caliscope calibration TOML, keyed by camera name."""
     path = Path(path)
@@ -36,8 +40,8 @@ def read_toml(path: str | Path) -> dict[str, Camera]:
         raise InputError(f"unreadable calibration TOML ({exc})", path) from None
     cameras: dict[str, Camera] = {}
     for key, table in doc.items():
-        if not isinstance(table, dict) or "matrix" not in table:
-            continue
+        if not isinstance(table, dict) or not CAMERA_KEYS & set(table):
+            continue        # [metadata] and other tables that hold none of a camera's keys
         name = str(table.get("name", key))
         try:
             if table.get("fisheye", False):
@@ -48,17 +52,24 @@ def read_toml(path: str | Path) -> dict[str, Camera]:
             t = np.asarray(table["translation"], dtype=float).reshape(3)
             size = np.asarray(table["size"], dtype=float).ravel()[:2]
         except KeyError as exc:
-            raise CalibrationError(f"camera {name}: missing key {exc} (expected size, matrix, distortions, "
-                                   f"rotation, translation)", path) from None
+            raise CalibrationError(f"camera {name}: missing key {exc} (a camera table needs size, matrix, "
+                                   f"rotation and translation; distortions is optional)", path) from None
         except (ValueError, TypeError) as exc:
             raise CalibrationError(f"camera {name}: malformed values ({exc})", path) from None
+        for what, value in (("size", size), ("matrix", K), ("distortions", dist), ("rotation", R),
+                            ("translation", t)):
+            if not np.isfinite(value).all():
+                raise InputError(f"camera {name}: {what} holds non-finite values", path)
+        if not (K[0, 0] > 0 and K[1, 1] > 0 and K[2, 2] > 0 and (size > 0).all()):
+            raise InputError(f"camera {name}: expected focal lengths matrix[0][0], matrix[1][1] > 0, "
+                             f"matrix[2][2] > 0 and a size > 0", path)
         if dist.size > 5:
             raise CalibrationError(f"camera {name}: {dist.size} distortion coefficients; takeoff supports "
                                    f"k1, k2, p1, p2, k3", path)
         cameras[name] = Camera(name, (round(size[0]), round(size[1])), K, dist, R, t,
                                model=str(table.get("model", "pinhole")))
     if not cameras:
-        raise CalibrationError("no camera tables (with 'matrix') found", path)
+        raise CalibrationError(f"no camera tables found (with {', '.join(sorted(CAMERA_KEYS))})", path)
     return cameras
 
 

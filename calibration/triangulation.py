@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
@@ -66,6 +67,11 @@ class TriangulationResult:
     settings: dict[str, Any] = field(default_factory=dict)
 
     @property
+    def cameras_without_data(self) -> list[str]:
+        """Cameras that had no usable view of any point (all missing or below the confidence threshold)."""
+        return [c for i, c in enumerate(self.camera_names) if self.low_confidence[..., i].all()]
+
+    @property
     def summary(self) -> dict[str, Any]:
         """Quality figures as plain JSON-able data (px, counts)."""
         err = self.reprojection_error
@@ -83,6 +89,7 @@ class TriangulationResult:
             "n_frames": int(err.shape[0]),
             "n_keypoints": int(err.shape[1]),
             "cameras": list(self.camera_names),
+            "cameras_without_data": self.cameras_without_data,
             "mean_reprojection_error_px": _f(err[finite].mean()) if finite.any() else None,
             "median_reprojection_error_px": _f(np.median(err[finite])) if finite.any() else None,
             "n_points": int(n_points),
@@ -301,6 +308,24 @@ def _fix_lr_swaps(cams: list[Camera], obs: np.ndarray, swap: np.ndarray, min_con
     return obs, swapped
 
 
+def _check_cameras_with_data(names: list[str], has_data: np.ndarray, sources: dict, min_cameras: int,
+                             min_confidence: float) -> None:
+    """InputError naming the cameras (and their keypoint files) without a usable point when fewer than
+    ``min_cameras`` cameras have one: then no point can be triangulated."""
+    if has_data.sum() >= min_cameras:
+        return
+    empty = [n for n, ok in zip(names, has_data) if not ok]
+    files = [None if sources[n] is None else Path(sources[n]) for n in empty]
+    parents = {f.parent for f in files if f is not None}
+    where = files[0] if len(empty) == 1 else (parents.pop() if len(parents) == 1 and None not in files else None)
+    listing = ", ".join(n if f is None or len(empty) == 1 else f"{n} ({f.name if where else f})"
+                        for n, f in zip(empty, files))
+    raise InputError(f"no point could be triangulated: camera{'s' if len(empty) > 1 else ''} {listing} "
+                     f"{'have' if len(empty) > 1 else 'has'} no keypoint with confidence >= "
+                     f"{min_confidence:g} (all missing or NaN); triangulation needs at least {min_cameras} cameras "
+                     f"with keypoints", where)
+
+
 def triangulate(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], min_confidence: float = 0.3,
                 max_reprojection_px: float = 15.0, refine: bool = False, min_cameras: int = 2,
                 reject_above_threshold: bool = True, keypoint_names=None,
@@ -351,7 +376,8 @@ def triangulate(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], min
         raise InputError(f"all cameras need the same number of frames and keypoints (synchronise and trim "
                          f"first); found {found}", sources[odd])
     if len(names) < min_cameras:
-        raise InputError(f"triangulation needs at least {min_cameras} cameras, found {len(names)}")
+        raise InputError(f"triangulation needs at least {min_cameras} cameras, found {len(names)} "
+                         f"({', '.join(names)})", sources[names[0]] if len(names) == 1 else None)
     n_frames, n_kp, _ = data[0].shape
     keypoint_names = tuple(keypoint_names) if keypoint_names is not None else tuple(f"kp{i}" for i in range(n_kp))
     if len(keypoint_names) != n_kp:
@@ -367,6 +393,7 @@ def triangulate(keypoints: Mapping[str, Any], cameras: Mapping[str, Camera], min
     uv = obs[..., :2]
     conf = np.nan_to_num(obs[..., 2])
     usable = np.isfinite(uv).all(-1) & (conf >= min_confidence) & (conf > 0)
+    _check_cameras_with_data(names, usable.any(1), sources, min_cameras, min_confidence)
     w = np.where(usable, conf, 0.0)
     uvi = np.stack([c.undistort_points(uv[i]) for i, c in enumerate(cams)])  # ideal pinhole px
     xn = np.stack([c.pixels_to_normalized(uvi[i]) for i, c in enumerate(cams)])

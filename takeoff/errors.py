@@ -27,3 +27,7 @@ class ModelError(TakeoffError):
 
 class CalibrationError(TakeoffError):
     """Camera calibration is impossible or inconsistent (too few / coplanar points, unknown camera)."""
+
+
+class OutputError(TakeoffError):
+    """An output cannot be written where the user asked (permission, a folder given for a file, ...)."""

@@ -288,7 +288,23 @@ def load_keypoints(paths_or_dir, skeleton: str | None = None) -> dict[str, Keypo
         if s.camera in series:
             raise InputError(f"two inputs for camera {s.camera}: {series[s.camera].source} and {p}", p)
         series[s.camera] = s
-    names = {s.names for s in series.values()}
-    if len(names) > 1:
-        raise InputError("cameras use different skeletons; give --skeleton", Path(str(next(iter(series.values())).source)))
+    _check_same_skeleton(series)
     return dict(sorted(series.items()))
+
+
+def _check_same_skeleton(series: dict[str, KeypointSeries]) -> None:
+    """InputError naming the odd camera(s) unless every camera has the same keypoint names."""
+    groups: dict[tuple[str, ...], list[str]] = {}
+    for cam, s in series.items():
+        groups.setdefault(s.names, []).append(cam)
+    if len(groups) < 2:
+        return
+    common = max(groups, key=lambda names: len(groups[names]))   # the majority (the first camera's on a tie)
+    odd = [cam for names, cams in groups.items() if names != common for cam in cams]
+    found = ", ".join(f"{cam} has {len(series[cam].names)} keypoints"
+                      + (" with other names" if len(series[cam].names) == len(common) else "") for cam in odd)
+    many = len(groups[common]) > 1
+    hint = ("give --skeleton" if all(len(series[c].names) == len(common) for c in odd)
+            else "run the same pose model for every camera")
+    raise InputError(f"cameras use different skeletons: {found}, {', '.join(groups[common])} "
+                     f"{'have' if many else 'has'} {len(common)}; {hint}", series[odd[0]].source)

@@ -29,6 +29,7 @@ class MarkerData:
     names: tuple[str, ...]
     positions: np.ndarray
     rate: float
+    units: str = "m"      # the file's Units (positions are in metres whatever it says)
 
     def marker(self, name: str) -> np.ndarray:
         return self.positions[:, self.names.index(name)]
@@ -62,7 +63,7 @@ def read_trc(path: str | Path) -> MarkerData:
         lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
     except OSError as exc:
         raise InputError(f"cannot read marker file: {exc.strerror}", path) from None
-    if len(lines) < 6 or not lines[0].startswith("PathFileType"):
+    if len(lines) < 4 or not lines[0].startswith("PathFileType"):
         raise InputError("not a .trc file (expected 'PathFileType' on line 1 and 5 header lines)", path)
     keys = lines[1].split("\t")
     vals = lines[2].split("\t")
@@ -88,10 +89,11 @@ def read_trc(path: str | Path) -> MarkerData:
         row += [np.nan] * (1 + 3 * len(names) - len(row))
         rows.append(row)
     if not rows:
-        raise InputError("no data rows in .trc file", path)
+        raise InputError("no data rows after the header (expected Frame#, Time and X Y Z per marker from line 6)",
+                         path)
     arr = np.asarray(rows, dtype=float)
     positions = arr[:, 1:].reshape(len(rows), len(names), 3) * _UNIT_TO_M[units]
-    return MarkerData(time=arr[:, 0], names=names, positions=positions, rate=rate)
+    return MarkerData(time=arr[:, 0], names=names, positions=positions, rate=rate, units=units)
 
 
 def write_trc(path: str | Path, time: np.ndarray, names, positions: np.ndarray) -> Path:

@@ -52,12 +52,27 @@ class SyncResult:
 
 
 def _check_fps(series: Mapping[str, KeypointSeries], tolerance: float = 1e-3) -> None:
-    rates = {cam: s.fps for cam, s in series.items() if s.fps}
+    """InputError for fewer than 2 cameras, a frame rate <= 0 or cameras at different frame rates."""
+    if len(series) == 1:
+        cam, s = next(iter(series.items()))
+        raise InputError(f"only one camera ({cam}): nothing to synchronise (needs at least 2 cameras)", s.source)
+    rates = {cam: s.fps for cam, s in series.items() if s.fps is not None}
+    bad = {cam: r for cam, r in rates.items() if not r > 0}
+    if bad:
+        listing = (f"{next(iter(bad.values())):g}" if len(set(bad.values())) == 1 and len(bad) == len(series)
+                   else ", ".join(f"{c}: {r:g}" for c, r in bad.items()))
+        raise InputError(f"the frame rate (--fps) must be > 0, found {listing} fps")
     if rates:
         ref = next(iter(rates.values()))
         if any(abs(r - ref) > tolerance * ref for r in rates.values()):
             listing = ", ".join(f"{c}: {r:g} fps" for c, r in rates.items())
             raise InputError(f"cameras have different frame rates ({listing}); cannot synchronise by frames")
+
+
+def _folder(series: Mapping[str, KeypointSeries]):
+    """The folder holding every camera's keypoints (None when they lie in different folders or are unknown)."""
+    parents = {s.source.parent for s in series.values() if s.source is not None}
+    return parents.pop() if len(parents) == 1 else None
 
 
 def _reference(series: Mapping[str, KeypointSeries], reference: str | None) -> str:
@@ -338,6 +353,10 @@ def event_offsets(series: Mapping[str, KeypointSeries], events: Mapping[str, flo
     ``edges[cam] = (edge_a, edge_b, travel)`` or from ``cameras[cam]`` (a calibration.Camera) projection."""
     _check_fps(series)
     ref = _reference(series, reference)
+    unknown = [c for c in (events or {}) if c not in series]
+    if unknown:
+        raise InputError(f"release frame (--event) given for unknown camera(s) {', '.join(unknown)}; the keypoints "
+                         f"have cameras {', '.join(series)}", _folder(series))
     found = {}
     for cam, s in series.items():
         if events and cam in events:

@@ -13,12 +13,22 @@ from takeoff.pipeline.executor import StageError, run_jobs
 from takeoff.pipeline.session import check_jump_inputs, load_session, write_template
 
 
+def _video(path, n=5, fps=120):
+    """A few small frames, a video OpenCV reads (the session's checks open each one)."""
+    import cv2
+
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (64, 48))
+    for _ in range(n):
+        w.write(np.zeros((48, 64, 3), np.uint8))
+    w.release()
+
+
 def _session(tmp_path, extra_athlete="", hill=None, cameras='names = ["cam1", "cam2"]\nfps = 120'):
     (tmp_path / "calibration").mkdir(exist_ok=True)
     (tmp_path / "calibration" / "cameras.toml").write_text("")
     (tmp_path / "videos").mkdir(exist_ok=True)
     for cam in ("cam1", "cam2"):
-        (tmp_path / "videos" / f"A01_J1_{cam}.mp4").write_bytes(b"x")
+        _video(tmp_path / "videos" / f"A01_J1_{cam}.mp4")
     hill = hill or "table_inclination_deg = 11\nair_density_kg_m3 = 1.1"
     (tmp_path / "session.toml").write_text(textwrap.dedent(f"""
         [session]
@@ -70,7 +80,7 @@ def test_bad_sessions_name_file_and_fix(tmp_path):
     _session(tmp_path, extra_athlete='[[athletes]]\nid = "B02"\nheight_m = 1.8')
     with pytest.raises(InputError, match="B02 needs height_m and mass_kg"):
         load_session(tmp_path)
-    (tmp_path / "videos" / "Z9_J1_cam1.mp4").write_bytes(b"x")
+    _video(tmp_path / "videos" / "Z9_J1_cam1.mp4")
     _session(tmp_path)
     with pytest.raises(InputError, match="'Z9' is not in"):
         load_session(tmp_path)

@@ -75,18 +75,18 @@ def test_cli_input_errors(model_file, tmp_path, capsys):
     path, base = model_file
     motion, ident = _inputs(tmp_path, base, 10.0)
     assert cli.main(["so", "--model", str(tmp_path / "none.json"), "--motion", str(motion), "--id", str(ident),
-                     "--out", str(tmp_path / "o")]) == 2
+                     "--out", str(tmp_path / "o")]) == 1
     assert "model file not found" in capsys.readouterr().err
     rc = cli.main(["so", "--model", str(path), "--motion", str(motion), "--grf", str(ident), "--out",
                    str(tmp_path / "o")])
-    assert rc == 2 and "--grf-map" in capsys.readouterr().err
+    assert rc == 1 and "--grf-map" in capsys.readouterr().err
     bad = write_storage(tmp_path / "bad.sto", np.arange(40) / 100.0, ["knee_angle_r_moment"], np.zeros((40, 1)))
     rc = cli.main(["so", "--model", str(path), "--motion", str(motion), "--id", str(bad), "--out",
                    str(tmp_path / "o")])
-    assert rc == 2 and "lack the model coordinates" in capsys.readouterr().err
+    assert rc == 1 and "lack the model coordinates" in capsys.readouterr().err
     rc = cli.main(["so", "--model", str(path), "--motion", str(motion), "--id", str(ident), "--out",
                    str(tmp_path / "o"), "--start", "5"])
-    assert rc == 2 and "no frames between 5.0" in capsys.readouterr().err
+    assert rc == 1 and "no frames between 5.0" in capsys.readouterr().err
 
 
 def test_grf_map_from_external_loads_and_pairs(dropjump):

@@ -60,7 +60,7 @@ def register(subparsers) -> None:
                    help="table inclination in degrees (positive: descending in +X); gravity is rotated by it")
     p.add_argument("--table-edge-x", type=float, help="X of the table edge (m): feet past it are off the table")
     p.add_argument("--cutoff", type=float, default=12.0,
-                   help="low-pass cutoff for the coordinates in Hz (default 12; 0 = no filtering)")
+                   help="low-pass cutoff for the coordinates in Hz (default 12; 0 = no filtering; not negative)")
     p.add_argument("--filter", choices=("opensim", "butterworth"), default="opensim",
                    help="opensim: as OpenSim's ID tool (3rd-order, padded); butterworth: takeoff.kinematics")
     p.add_argument("--compare-window", type=float, nargs=2, metavar=("T0", "T1"),
@@ -114,6 +114,30 @@ def _momentum_check(model, q, time, estimate, measured, table) -> list[dict]:
     return out
 
 
+def check_grf_span(t_grf, loads, time, mapping, path) -> None:
+    """InputError when the GRF file misses the motion or carries no load over it; warnings (stderr) when it
+    covers the motion only in part or a mapped plate is zero throughout."""
+    import numpy as np
+
+    from takeoff.dynamics.grf_files import parse_grf_map
+    from takeoff.errors import InputError
+
+    spans = f"the GRF spans {t_grf[0]:g}-{t_grf[-1]:g} s, the motion {time[0]:g}-{time[-1]:g} s"
+    if t_grf[-1] < time[0] or t_grf[0] > time[-1]:
+        raise InputError(f"no overlap with the motion: {spans} (expected a GRF recorded with the motion)", path)
+    if t_grf[0] > time[0] + 1e-6 or t_grf[-1] < time[-1] - 1e-6:
+        print(f"warning: {path}: {spans}; outside the GRF the ground reaction is taken as zero", file=sys.stderr)
+    inside = (t_grf >= time[0] - 1e-6) & (t_grf <= time[-1] + 1e-6)
+    if not any(np.any(np.abs(np.nan_to_num(ld.force[inside])) > 1e-9) for ld in loads.values()):
+        print(f"warning: {path}: no load on the mapped plates during the motion ({spans}): inverse dynamics "
+              "as without GRF; right only for a motion spent in the air", file=sys.stderr)
+    for body, load in loads.items():
+        if not np.any(np.abs(np.nan_to_num(load.force)) > 1e-9):
+            plates = [k for k, b in parse_grf_map(mapping).items() if b == body]
+            print(f"warning: {path}: plate {', '.join(plates)} (--grf-map to {body}) is zero throughout",
+                  file=sys.stderr)
+
+
 def run_id(args) -> int:
     import numpy as np
 
@@ -123,14 +147,13 @@ def run_id(args) -> int:
     from takeoff.dynamics.grf_validation import grf_rmse
     from takeoff.dynamics.inverse_dynamics import foot_body
     from takeoff.errors import InputError
-    from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
+    from takeoff.fileio import atomic_write_text, check_outputs
     from takeoff.kinematics.motion import read_motion
     from takeoff.opensim_files import write_storage
 
     inputs = [p for p in (args.model, args.motion, args.grf, args.distal_motion) if p]
-    for out in (args.out, args.grf_out, args.summary_json):
-        if out:
-            refuse_to_overwrite_input(out, inputs)
+    check_outputs({"--out": args.out, "--grf-out": args.grf_out, "--summary-json": args.summary_json},
+                  inputs=inputs)
     if not args.grf and not args.estimate_grf:
         print("takeoff id: no --grf and no --estimate-grf: inverse dynamics without ground reaction "
               "(the pelvis residual carries all of it)", file=sys.stderr)
@@ -142,6 +165,9 @@ def run_id(args) -> int:
                         ("--upper-body-push-cutoff", args.upper_body_push_cutoff)):
         if value is not None and (not args.estimate_grf or str(args.com_cutoff).lower() == "off"):
             raise InputError(f"{flag} needs --estimate-grf and a --com-cutoff (not 'off')")
+    for flag, value in (("--cutoff", args.cutoff), ("--mu", args.mu)):     # the upper-body ones: below
+        if not value >= 0:
+            raise InputError(f"{flag} must not be negative; got {value:g}")
     from takeoff.kinematics.cli import load_any_model
 
     model = load_any_model(args.model)
@@ -180,6 +206,7 @@ def run_id(args) -> int:
             if body not in model.body_names:
                 raise InputError(f"--grf-map body {body!r} is not a body of the model "
                                  f"({', '.join(model.body_names[:8])}...)", args.grf)
+        check_grf_span(t_grf, loads, time, args.grf_map, args.grf)
         measured = resample_loads(t_grf, loads, time)
     estimate = None
     if args.estimate_grf:
@@ -196,6 +223,8 @@ def run_id(args) -> int:
                 cut = "auto" if str(args.com_cutoff).lower() == "auto" else float(args.com_cutoff)
             except ValueError:
                 raise InputError(f"--com-cutoff {args.com_cutoff!r}: expected a number (Hz), auto or off") from None
+            if cut != "auto" and not cut > 0:
+                raise InputError(f"--com-cutoff must be > 0 Hz (or auto / off); got {args.com_cutoff}")
             try:
                 q_e, qd_e, qdd_e, info = com_consistent_kinematics(model, q, q_f, qd, qdd, time, cutoff=cut,
                                                                    q_distal=q_distal, contact=contact,

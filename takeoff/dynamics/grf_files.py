@@ -33,6 +33,9 @@ def parse_grf_map(text: str | dict) -> dict[str, str]:
         plate, sep, body = item.partition(":")
         if not sep or not plate.strip() or not body.strip():
             raise InputError(f"--grf-map item {item!r} is not PLATE:BODY (e.g. 1:calcn_r,2:calcn_l)")
+        if plate.strip() in out:
+            raise InputError(f"--grf-map maps plate {plate.strip()!r} twice ({out[plate.strip()]} and "
+                             f"{body.strip()}): a plate's load acts on one body")
         out[plate.strip()] = body.strip()
     if not out:
         raise InputError("empty --grf-map (expected e.g. 1:calcn_r,2:calcn_l)")
@@ -80,8 +83,13 @@ def read_grf_mot(path: str | Path, mapping: str | dict) -> tuple[np.ndarray, dic
     table = read_storage(path)
     plates = plate_columns(table.names)
     out: dict[str, FootLoad] = {}
+    used: dict[str, str] = {}
     for key, body in mapping.items():
         prefix = _find_plate(key, plates, path)
+        if prefix in used:
+            raise InputError(f"--grf-map plates {used[prefix]!r} and {key!r} are both the columns {prefix}_*: "
+                             "a plate's load acts on one body", path)
+        used[prefix] = key
         cols = plates[prefix]
         arrays = {}
         for kind, label in (("v", "force"), ("p", "point"), ("m", "torque")):

@@ -25,7 +25,8 @@ def register(subparsers) -> None:
                    help="keypoint set whose model sites match the .trc names (default: lab markers, else the "
                         "best-matching keypoint set)")
     p.add_argument("--cutoff", default="none", metavar="HZ|auto|none",
-                   help="low-pass the points before IK at HZ; 'auto' = Winter's residual analysis; default none")
+                   help="low-pass the points before IK at HZ (> 0); 'auto' = Winter's residual analysis; "
+                        "'none' (the default) = no filter")
     p.add_argument("--max-gap", type=float, default=0.1, metavar="S",
                    help="fill gaps up to this long (s) by cubic spline; longer ones stay missing (default 0.1)")
     p.add_argument("--start", type=float, default=None, help="first time (s) to solve")
@@ -68,13 +69,46 @@ def load_any_model(spec: str):
     return load_model(path)
 
 
+# a human body spans < 3 m: markers further apart than this (median over frames and pairs) are in other units
+MAX_MARKER_SPREAD_M = 10.0
+MAX_MEAN_RMSE_M = 0.5          # an IK fit this poor means wrong units or markers of another body / model
+
+
+def check_marker_units(md, path) -> None:
+    """InputError when the markers are too far apart for one body (e.g. millimetres in a file that says m)."""
+    import numpy as np
+
+    from takeoff.errors import InputError
+
+    pts = md.positions[:: max(1, len(md.time) // 50)]          # up to ~50 frames are enough
+    d = np.linalg.norm(pts[:, :, None, :] - pts[:, None, :, :], axis=-1)
+    iu = np.triu_indices(pts.shape[1], 1)
+    spread = float(np.nanmedian(d[:, iu[0], iu[1]])) if iu[0].size and np.isfinite(d).any() else 0.0
+    if spread > MAX_MARKER_SPREAD_M:
+        raise InputError(f"the markers are {spread:.4g} m apart (median distance between markers), too far for one "
+                         f"body, with Units {md.units!r}: are the values in millimetres? Fix the Units line of the "
+                         "header (line 3, e.g. Units mm)", path)
+
+
+def warn_unobserved(res, path) -> None:
+    """Warn on stderr about coordinates no measured point constrains, with case-only name mismatches."""
+    if res.name_hints:
+        hints = ", ".join(f"{model_name} for {name}" for name, model_name in res.name_hints.items())
+        print(f"warning: {path}: point names differ from the model's only in case (did you mean {hints}?); "
+              "they were not used", file=sys.stderr)
+    unmeasured = [c for c in res.unobserved if c not in res.unobservable]
+    if unmeasured:
+        print(f"warning: {path}: no measured point constrains {', '.join(unmeasured)} (the model has points that "
+              "would: check the point names): IK leaves them at the model's default, not measured", file=sys.stderr)
+
+
 def run_ik(args: argparse.Namespace) -> int:
     import json
 
     import numpy as np
 
     from takeoff.errors import InputError, ModelError, TakeoffError
-    from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
+    from takeoff.fileio import atomic_write_text, check_outputs
     from takeoff.kinematics.filtering import lowpass, optimal_cutoff, sample_rate
     from takeoff.kinematics.gapfill import fill_gaps
     from takeoff.kinematics.ik import inverse_kinematics
@@ -82,15 +116,15 @@ def run_ik(args: argparse.Namespace) -> int:
     from takeoff.opensim_files import read_trc, write_storage
 
     inputs = [args.markers] + ([Path(args.model)] if args.model != "default" else [])
-    for out in (args.out, args.summary_json, args.marker_errors):
-        if out is not None:
-            refuse_to_overwrite_input(out, inputs)
+    check_outputs({"--out": args.out, "--summary-json": args.summary_json, "--marker-errors": args.marker_errors},
+                  inputs=inputs)
     blade = [m.strip() for m in args.shoulder_blade_markers.split(",") if m.strip()]
     if blade and not args.arms_after_trunk:
         raise InputError("--shoulder-blade-markers needs --arms-after-trunk")
     if args.trunk_pitch_crossover is not None and not args.arms_after_trunk:
         raise InputError("--trunk-pitch-crossover needs --arms-after-trunk")
     md = read_trc(args.markers)
+    check_marker_units(md, args.markers)
     keep = np.ones(len(md.time), dtype=bool)
     if args.start is not None:
         keep &= md.time >= args.start - 1e-9
@@ -124,6 +158,8 @@ def run_ik(args: argparse.Namespace) -> int:
             cutoff = float(args.cutoff)
         except ValueError:
             raise InputError(f"--cutoff must be a number (Hz), 'auto' or 'none'; got {args.cutoff!r}") from None
+        if not cutoff > 0:
+            raise InputError(f"--cutoff must be > 0 Hz (or 'none' for no filter); got {args.cutoff}")
     if cutoff is not None:
         try:
             pts = lowpass(pts, rate, cutoff)
@@ -148,7 +184,13 @@ def run_ik(args: argparse.Namespace) -> int:
             raise ModelError(exc.message, exc.path or args.model) from None
         except InputError as exc:
             raise InputError(exc.message, args.markers) from None
-    header = {"takeoff_ik_mean_rmse_m": f"{float(np.nanmean(res.rmse)):.6g}",
+    mean_rmse = float(np.nanmean(res.rmse))
+    if mean_rmse > MAX_MEAN_RMSE_M:
+        raise InputError(f"mean marker RMSE {mean_rmse:.3g} m after IK (expected centimetres): are the values in "
+                         f"millimetres while Units says {md.units!r} (fix the Units line of the header), or are "
+                         "these markers of another body or model?", args.markers)
+    warn_unobserved(res, args.markers)
+    header = {"takeoff_ik_mean_rmse_m": f"{mean_rmse:.6g}",
               "cutoff_hz": "none" if cutoff is None else f"{cutoff:.4g}"}
     write_model_motion(args.out, time, res.q, model, in_degrees=args.degrees, extra_header=header)
     if args.marker_errors:

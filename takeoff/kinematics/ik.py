@@ -36,6 +36,9 @@ class IKResult:
     unused_names: tuple[str, ...] = ()
     notes: list[str] = field(default_factory=list)
     converged: np.ndarray | None = None     # (n,) bool: the solver met its tolerance (False: hit max_iter)
+    unobserved: tuple[str, ...] = ()        # free coordinates that move no measured point: left at their start
+    unobservable: tuple[str, ...] = ()      # ... of which no point of the model moves either (a model limit)
+    name_hints: dict[str, str] = field(default_factory=dict)   # unmatched name -> model name equal but for case
 
     def marker_rmse(self) -> dict[str, float]:
         """RMS error (m) of each marker over the solved frames where it was present."""
@@ -59,6 +62,8 @@ class IKResult:
             "seconds": self.seconds, "ms_per_frame": 1e3 * self.seconds / max(len(self.rmse), 1),
             "marker_rmse_m": self.marker_rmse(), "frames_at_bound": bounds,
             "unused_names": list(self.unused_names), "notes": list(self.notes),
+            "unobserved_coordinates": list(self.unobserved), "name_hints": dict(self.name_hints),
+            "coordinates_no_model_point_moves": list(self.unobservable),
         }
 
 
@@ -76,6 +81,8 @@ class IKProblem:
     q_default: np.ndarray
     unused_names: tuple[str, ...]
     skeleton: str | None = None
+    name_hints: dict[str, str] = field(default_factory=dict)   # unused name -> model point equal but for case
+    observable: np.ndarray | None = None    # (nq,) bool: coordinates moving some marker / site of the model
 
 
 def _model_point_table(model, names, skeleton: str | None) -> tuple[dict[str, tuple[str, np.ndarray]], str | None]:
@@ -223,7 +230,43 @@ def ik_problem(model, names, bounds: bool = True, skeleton: str | None = None) -
     q_default = np.asarray(getattr(model, "default_q", None) if getattr(model, "default_q", None) is not None
                            else np.zeros(nq), dtype=float)
     q_default = np.clip(q_default, lower, upper)
-    return IKProblem(pm, coords, points, np.asarray(cols), lower, upper, free, q_default, unused, skeleton)
+    return IKProblem(pm, coords, points, np.asarray(cols), lower, upper, free, q_default, unused, skeleton,
+                     _case_hints(unused, table, names), _observable(model, table))
+
+
+def _observable(model, table) -> np.ndarray | None:
+    """(nv,) bool: coordinates that move at least one of the model's points in ``table`` (None: unknown)."""
+    from takeoff.kinematics.solver import PointKinematics
+
+    try:
+        return PointKinematics(model.pin_model, _joint_frame_points(model, list(table), list(table.values()))
+                               ).mask.any(axis=0)
+    except ModelError:
+        return None
+
+
+def _case_hints(unused, table, names) -> dict[str, str]:
+    """Unmatched measured name -> the model point whose name differs only in case (and no measured name has)."""
+    by_lower = {}
+    for n in table:
+        by_lower.setdefault(n.lower(), n)
+    taken = set(names)
+    return {n: by_lower[n.lower()] for n in unused if n.lower() in by_lower and by_lower[n.lower()] not in taken}
+
+
+def unobserved_coordinates(solver: IKSolver, prob: IKProblem, present: np.ndarray
+                           ) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Free coordinates that move none of the points present in some frame (``present`` (n, k) bool): no
+    measurement constrains them (their column of the stacked point Jacobian is zero), so IK leaves them at
+    their start value. Returns them and those of them that no point of the model moves at all."""
+    mask = solver.kin.mask                       # (k, nv): coordinates moving each model point
+    if mask.shape[1] != len(prob.coordinate_names):
+        return (), ()
+    seen = mask[present.any(axis=0)].any(axis=0)
+    model_sees = np.ones_like(seen) if prob.observable is None else prob.observable
+    names = prob.coordinate_names
+    unseen = tuple(c for c, f, s in zip(names, prob.free, seen) if f and not s)
+    return unseen, tuple(c for c, f, s, m in zip(names, prob.free, seen, model_sees) if f and not s and not m)
 
 
 def inverse_kinematics(model, points: np.ndarray, names, weights: np.ndarray | None = None,
@@ -298,7 +341,8 @@ def inverse_kinematics(model, points: np.ndarray, names, weights: np.ndarray | N
         notes.append(f"{int((~solved).sum())} frames have fewer than {min_points} points present and were "
                      "not solved (NaN)")
     return IKResult(prob.coordinate_names, prob.points.names, Q, err, rmse, mx, iters, solved, at_b, seconds,
-                    prob.unused_names, notes, conv)
+                    prob.unused_names, notes, conv, *unobserved_coordinates(solver, prob, present),
+                    name_hints=prob.name_hints)
 
 
 def solution_figures(solver: IKSolver, prob: IKProblem, Q, P, present, solved):

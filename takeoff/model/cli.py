@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 import sys
+import time
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -37,11 +39,22 @@ def register(subparsers) -> None:
     ma.set_defaults(func=_moment_arms)
 
 
+@contextmanager
+def _stage(label: str):
+    """Print ``model import: label ...`` on stderr, then the seconds it took (a long import shows where it is)."""
+    sys.stderr.write(f"model import: {label} ...\n")
+    sys.stderr.flush()
+    start = time.perf_counter()
+    yield
+    sys.stderr.write(f"model import: {label}: done in {time.perf_counter() - start:.1f} s\n")
+    sys.stderr.flush()
+
+
 def _import(args) -> int:
-    from takeoff.fileio import refuse_to_overwrite_input
+    from takeoff.fileio import check_outputs
     from takeoff.model import import_osim, save_model
 
-    refuse_to_overwrite_input(args.out, [args.osim])
+    check_outputs({"--out": args.out}, inputs=[args.osim])
     choice = args.muscles.strip()
     if choice.lower() == "none":
         muscles = None
@@ -50,11 +63,18 @@ def _import(args) -> int:
     elif choice.lower() == "default":
         from takeoff.model.osim_muscles import default_muscle_selection
 
-        muscles = default_muscle_selection(args.osim)
+        with _stage(f"selecting the default (leg and lumbar) muscles of {args.osim}"):
+            muscles = default_muscle_selection(args.osim)
     else:
         muscles = [m.strip() for m in choice.split(",") if m.strip()]
-    model = import_osim(args.osim, muscles=muscles, check_poses=args.check_poses, muscle_cache_dir=args.cache_dir)
-    save_model(model, args.out)
+    what = ("skeleton only" if muscles is None else f"{'all' if muscles == 'all' else len(muscles)} muscles, "
+            "whose paths are sampled and fitted (minutes)")
+    checks = f", checked against OpenSim at {args.check_poses} poses" if args.check_poses else ""
+    with _stage(f"importing {args.osim} ({what}{checks})"):
+        model = import_osim(args.osim, muscles=muscles, check_poses=args.check_poses,
+                            muscle_cache_dir=args.cache_dir)
+    with _stage(f"writing {args.out}"):
+        save_model(model, args.out)
     print(f"wrote {args.out}")
     print(_summary_text(model, brief=True))
     return 0
@@ -179,6 +199,11 @@ def _moment_arms(args) -> int:
     model = load_model(args.file)
     poses = read_poses_csv(args.poses, model)
     muscles = model.require_muscles()
+    if not len(muscles.names):
+        from takeoff.errors import InputError
+
+        raise InputError("the model has no muscles (its muscle set is empty): moment arms need a model imported "
+                         "with muscles (takeoff model import --muscles all|default)", model.path or args.file)
     json.dump(moment_arm_report(muscles, poses), sys.stdout, indent=1)
     sys.stdout.write("\n")
     return 0

@@ -29,7 +29,7 @@ import numpy as np
 def register(subparsers) -> None:
     p = subparsers.add_parser("so", help="static optimisation: muscle activations, forces, torque contributions",
                               description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--model", required=True, help="takeoff model file (.json) with muscles")
+    p.add_argument("--model", required=True, help="takeoff model file (.json) with muscles, or 'default'")
     p.add_argument("--motion", required=True, help="coordinates .mot (OpenSim IK layout)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--id", dest="id_table", help="inverse dynamics .sto (generalised forces)")
@@ -39,7 +39,8 @@ def register(subparsers) -> None:
     p.add_argument("--summary-json", help="write the quality summary (reserves, bounds, timing) here")
     p.add_argument("--start", type=float, default=None, help="first time, s")
     p.add_argument("--end", type=float, default=None, help="last time, s")
-    p.add_argument("--filter-hz", type=float, default=12.0, help="low-pass cutoff for coordinates (0: none)")
+    p.add_argument("--filter-hz", type=float, default=12.0,
+                   help="low-pass cutoff for coordinates, Hz (0: none; not negative)")
     p.add_argument("--weighting", choices=("none", "volume"), default="none", help="activation cost weights")
     p.add_argument("--min-activation", type=float, default=0.0, help="lower activation bound (OpenSim: 0.01)")
     p.add_argument("--ignore-passive", action="store_true",
@@ -151,27 +152,45 @@ def read_grf(path, mapping: dict[str, str], time: np.ndarray):
     return out
 
 
-def run_so(args) -> int:
-    from takeoff.errors import TakeoffError
+def read_id_table(path, model, time):
+    """The joint moments of an ID table (``*_moment`` / ``*_force`` columns) at ``time``; InputError naming the
+    file when it has no such columns or lacks the model's coordinates."""
+    from takeoff.errors import InputError
+    from takeoff.muscles.from_model import _SUFFIXES, moments_on_independent_coordinates
+    from takeoff.opensim_files import read_storage
+    from takeoff.results import NamedArray
 
+    table = read_storage(path)
+    if not any(n.endswith(_SUFFIXES) for n in table.names):
+        raise InputError(f"no *_moment / *_force columns (found {', '.join(table.names[:6])}"
+                         f"{'...' if len(table.names) > 6 else ''}): expected the generalised forces of takeoff id "
+                         "or OpenSim's inverse dynamics (knee_angle_r_moment, pelvis_ty_force, ...)", path)
+    tau = NamedArray(table.names, resample_table(table, time, path, "inverse dynamics table"), "N·m")
     try:
-        return _run(args)
-    except TakeoffError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        moments_on_independent_coordinates(model, tau)      # the model's coordinates are there
+    except InputError as exc:
+        raise InputError(f"{exc.message}; is it the inverse dynamics of another model?", path) from None
+    return tau
+
+
+def run_so(args) -> int:
+    """Errors (TakeoffError) go to the CLI's main, which prints ``takeoff so: error: ...`` and returns 1."""
+    return _run(args)
 
 
 def _run(args) -> int:
     from takeoff.errors import InputError
-    from takeoff.fileio import refuse_to_overwrite_input
+    from takeoff.fileio import check_outputs, refuse_to_overwrite_input
     from takeoff.kinematics.filtering import derivatives
     from takeoff.model.model import load_model
     from takeoff.muscles.from_model import static_optimisation
     from takeoff.muscles.so_files import write_so_outputs
-    from takeoff.opensim_files import read_storage
-    from takeoff.results import NamedArray
 
-    model = load_model(args.model)
+    check_outputs({"--summary-json": args.summary_json}, {"--out": args.out},
+                  [args.model, args.motion, args.id_table, args.grf])
+    if args.filter_hz < 0:
+        raise InputError(f"--filter-hz must not be negative (0: no filter); got {args.filter_hz:g}")
+    model = load_model(None if args.model == "default" else args.model)
     model.require_muscles()
     time, q = read_motion(model, args.motion, None, None)      # filter the whole motion, then keep the window
     q_f, qd, qdd = derivatives(q, time, args.filter_hz if args.filter_hz > 0 else None)
@@ -185,9 +204,7 @@ def _run(args) -> int:
                          f"{time[0]:.3f}-{time[-1]:.3f} s)", args.motion)
     time, q_f, qd, qdd = time[keep], q_f[keep], qd[keep], qdd[keep]
     if args.id_table:
-        table = read_storage(args.id_table)
-        tau = NamedArray(table.names, resample_table(table, time, args.id_table, "inverse dynamics table"),
-                         "N·m")
+        tau = read_id_table(args.id_table, model, time)
     else:
         if not args.grf_map:
             raise InputError("--grf needs --grf-map (an ExternalLoads .xml or right=PREFIX,left=PREFIX)")

@@ -18,11 +18,15 @@ def run_log(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from takeoff.fileio import refuse_to_overwrite_input
+    from takeoff.errors import InputError
+    from takeoff.fileio import check_outputs
     from takeoff.outputs import load_result
     from takeoff.outputs.mcap_log import write_mcap
 
-    refuse_to_overwrite_input(args.out, [args.result])
+    if not 0 < args.image_scale <= 1:
+        raise InputError(f"--image-scale must be > 0 and <= 1 (a downscale factor of the video frames), "
+                         f"found {args.image_scale:g}")
+    check_outputs({"--out": args.out}, inputs=[args.result])
     result = load_result(args.result)
     start = time.perf_counter()
     out = write_mcap(result, args.out, images=not args.no_images, image_scale=args.image_scale)

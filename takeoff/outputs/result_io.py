@@ -6,6 +6,8 @@ The file is self-contained and numpy-only (no pickle): arrays are stored under d
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import fields
 from pathlib import Path
 
@@ -81,16 +83,16 @@ def load_result(path: str | Path) -> JumpResult:
     path = Path(path)
     if not path.is_file():
         raise InputError("result file not found (expected the <jump>.result.npz written by `takeoff process`)", path)
+    not_result = "not a takeoff result file (expected the .result.npz a run writes)"
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise InputError(f"not a takeoff result file (.npz): {exc}", path) from None
-    if "__meta__" not in arrays:
-        raise InputError("not a takeoff result file (no __meta__ entry)", path)
-    meta = json.loads(str(arrays.pop("__meta__")))
-    if meta.get("format") != FORMAT:
-        raise InputError(f"expected format {FORMAT!r}, found {meta.get('format')!r}", path)
+        meta = json.loads(str(arrays.pop("__meta__")))
+    except (OSError, ValueError, EOFError, KeyError, TypeError, AttributeError, zipfile.BadZipFile, zlib.error):
+        raise InputError(not_result, path) from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else None
+        raise InputError(f"{not_result}: expected format {FORMAT!r}, found {found!r}", path)
 
     def named(key: str) -> NamedArray | None:
         m = meta["named"].get(key)

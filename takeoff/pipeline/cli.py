@@ -41,16 +41,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_init(args) -> int:
+    from takeoff.fileio import check_outputs
     from takeoff.pipeline.session import write_template
 
+    check_outputs(folders={"folder": args.folder})
     path = write_template(args.folder)
     print(f"wrote {path}: fill in hill, cameras, athletes; put videos into {path.parent / 'videos'}")
     return 0
 
 
 def run_process(args) -> int:
+    from takeoff.fileio import check_outputs
     from takeoff.pipeline.run import run_session
 
+    check_outputs(folders={"--out": args.out})
     r = run_session(args.session, args.out, jobs=args.jobs, only=args.only, force=args.force,
                     executor=args.executor, scheduler=args.scheduler, images=not args.no_images)
     print(f"outputs in {r['out']}")

@@ -13,6 +13,8 @@ file and the fix. Nothing here runs a stage.
 """
 from __future__ import annotations
 
+import difflib
+import math
 import re
 import tomllib
 from dataclasses import dataclass, field
@@ -109,21 +111,176 @@ def write_template(folder: str | Path) -> Path:
     return atomic_write_text(target, TEMPLATE.read_text())
 
 
-def _number(table: dict, key: str, file: Path, section: str, default=None, positive=False) -> float | None:
+# --- session.toml checks: every table's keys, every value's type and range ----------------------------------
+KEYS = {
+    "top level": ("session", "hill", "cameras", "athletes", "jumps", "processing"),
+    "session": ("name",),
+    "hill": ("name", "table_inclination_deg", "table_length_m", "friction", "air_density_kg_m3", "altitude_m",
+             "temperature_c", "wind_m_s"),
+    "cameras": ("names", "fps", "calibration", "calibration_frame", "calibration_points", "lens_distortion"),
+    "athletes": ("id", "name", "height_m", "mass_kg"),
+    "jumps": ("rule", "list"),
+    "jumps.list": ("athlete", "jump", "videos", "keypoints", "release_frame"),
+    # refine_sync (bool) and pose (the pose backend's settings) are the free-form settings the stages read
+    "processing": ("pose_backend", "skeleton", "sync", "offsets", "min_confidence", "max_reprojection_px",
+                   "filter_cutoff_hz", "refine_sync", "pose"),
+}
+KINDS = {   # kind -> (test, what the message says is expected)
+    "number": (lambda v: isinstance(v, (int, float)) and not isinstance(v, bool), "a number"),
+    "integer": (lambda v: isinstance(v, int) and not isinstance(v, bool), "a whole number (no quotes, no decimals)"),
+    "bool": (lambda v: isinstance(v, bool), "true or false (a TOML boolean, without quotes)"),
+    "string": (lambda v: isinstance(v, str), 'a string in quotes ("...")'),
+    "name": (lambda v: isinstance(v, (str, int)) and not isinstance(v, bool), 'a name in quotes ("...")'),
+    "table": (lambda v: isinstance(v, dict), "a table ({ key = value, ... } or a [section])"),
+    "list": (lambda v: isinstance(v, list), "a list [ ... ]"),
+}
+
+
+def _found(value) -> str:
+    kind = {bool: "a boolean", str: "a string", dict: "a table", list: "a list"}.get(type(value))
+    return f"{value!r} ({kind})" if kind else repr(value)
+
+
+def _label(section: str) -> str:
+    """``[hill]`` for a table name; a label already in brackets (``[[jumps.list]] entry 2:``) as it is."""
+    return section if section.startswith("[") else f"[{section}]"
+
+
+def _suggest(word: str, options) -> str:
+    """``; did you mean 'x'?`` for the option closest to ``word``, or ''."""
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _known(table: dict, keys: str, file: Path, where: str | None = None, allowed=None) -> None:
+    """InputError naming session.toml, the table and the first key of ``table`` not in ``allowed`` (default
+    ``KEYS[keys]``), with the closest known key."""
+    allowed = KEYS[keys] if allowed is None else allowed
+    for key in table:
+        if key not in allowed:
+            hint = _suggest(key, allowed) or f"; known keys: {', '.join(allowed)}"
+            parent = keys.rpartition(".")[0]
+            where = where or ("at the top level" if keys == "top level" else f"in [{keys}]")
+            if key in KEYS.get(parent, ()):   # TOML puts every line after a [sub.table] header into it
+                header = f"[[{keys}]]" if where.startswith("in [[") else f"[{keys}]"
+                hint = f"; {key} belongs to [{parent}]: write it above the first {header}"
+            raise InputError(f"unknown key {key!r} {where}{hint}", file)
+
+
+def _value(table: dict, key: str, kind: str, file: Path, section: str, default=None):
+    """``table[key]`` checked to be of ``kind`` (a key of KINDS), or ``default`` when absent."""
     if key not in table:
-        if default is None:
-            return None
         return default
     value = table[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"[{section}] {key} must be a number, found {value!r}", file)
+    test, expected = KINDS[kind]
+    if not test(value):
+        raise InputError(f"{_label(section)} {key} must be {expected}, found {_found(value)}", file)
+    return value
+
+
+def _table(raw: dict, key: str, file: Path) -> dict:
+    """Top-level table ``[key]`` ({} when absent), its keys checked."""
+    if key in raw and not isinstance(raw[key], dict):
+        raise InputError(f"{key} must be a table [{key}] with key = value lines, found {_found(raw[key])}", file)
+    value = raw.get(key, {})
+    _known(value, key, file)
+    return value
+
+
+def _tables(table: dict, key: str, file: Path, name: str) -> list[dict]:
+    """Array of tables ``[[name]]``, each entry's keys checked."""
+    value = table.get(key, [])
+    if isinstance(value, dict):
+        raise InputError(f"write [[{name}]] (double brackets, one block per entry), not [{name}]", file)
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise InputError(f"{name} must be blocks [[{name}]] with key = value lines, found {_found(value)}", file)
+    for i, entry in enumerate(value):
+        _known(entry, name, file, f"in [[{name}]] entry {i + 1}")
+    return value
+
+
+def _mapping(table: dict, key: str, kind: str, file: Path, section: str) -> dict:
+    """A table whose every value is of ``kind`` (camera -> path, camera -> offset)."""
+    value = _value(table, key, "table", file, section, {})
+    test, expected = KINDS[kind]
+    for k, v in value.items():
+        if not test(v):
+            raise InputError(f"{_label(section)} {key}.{k} must be {expected}, found {_found(v)}", file)
+    return value
+
+
+def _number(table: dict, key: str, file: Path, section: str, default=None, positive=False,
+            check=None) -> float | None:
+    """A number (or ``default``); > 0 with ``positive``; ``check`` = (test, expected) for other ranges."""
+    value = _value(table, key, "number", file, section)
+    if value is None:
+        return default
     if positive and value <= 0:
-        raise InputError(f"[{section}] {key} must be > 0, found {value}", file)
+        raise InputError(f"{_label(section)} {key} must be > 0, found {value}", file)
+    if check is not None and not check[0](value):
+        raise InputError(f"{_label(section)} {key} must be {check[1]}, found {value}", file)
     return float(value)
 
 
 def _path(folder: Path, value: str | None) -> Path | None:
     return None if value in (None, "") else (folder / value)
+
+
+def _wind(h: dict, file: Path) -> tuple[float, float, float]:
+    wind = h.get("wind_m_s", [0.0, 0.0, 0.0])
+    if not isinstance(wind, list) or len(wind) != 3 or not all(KINDS["number"][0](w) for w in wind):
+        raise InputError(f"[hill] wind_m_s must be 3 numbers [x, y, z] in m/s (the wind velocity in the table "
+                         f"frame; head wind is negative x), found {_found(wind)}", file)
+    return tuple(float(w) for w in wind)   # type: ignore[return-value]
+
+
+def _processing(p: dict, file: Path, cameras: tuple[str, ...]) -> Processing:
+    """[processing], every value checked; pose_backend and skeleton against the accepted names."""
+    from takeoff.keypoints import skeleton_names
+    from takeoff.pose.backends import BACKENDS
+
+    s = "processing"
+    backend = _value(p, "pose_backend", "string", file, s, "rtmpose")
+    if backend not in BACKENDS:
+        raise InputError(f"[processing] pose_backend must be one of {', '.join(BACKENDS)}, found {backend!r}"
+                         f"{_suggest(backend, BACKENDS)}", file)
+    skeleton = _value(p, "skeleton", "string", file, s, "halpe26")
+    try:
+        skeleton_names(skeleton)
+    except InputError as exc:
+        raise InputError(f"[processing] skeleton: {exc.message}", file) from None
+    sync = _value(p, "sync", "string", file, s, "event")
+    if sync not in ("event", "xcorr", "fixed"):
+        raise InputError(f"[processing] sync must be event, xcorr or fixed, found {sync!r}", file)
+    offsets = _mapping(p, "offsets", "number", file, s)
+    odd = sorted(set(offsets) - set(cameras))
+    if odd:
+        raise InputError(f"[processing] offsets names cameras {odd} that [cameras] names lacks", file)
+    extra = {}
+    if "refine_sync" in p:
+        extra["refine_sync"] = _value(p, "refine_sync", "bool", file, s)
+    if "pose" in p:
+        extra["pose"] = _pose_settings(_value(p, "pose", "table", file, s), file)
+    return Processing(
+        pose_backend=backend, skeleton=skeleton, sync=sync, offsets={str(k): float(v) for k, v in offsets.items()},
+        min_confidence=_number(p, "min_confidence", file, s, 0.3, check=(lambda v: 0 <= v <= 1, "in [0, 1]")),
+        max_reprojection_px=_number(p, "max_reprojection_px", file, s, 15.0, positive=True),
+        filter_cutoff_hz=_number(p, "filter_cutoff_hz", file, s, positive=True), extra=extra)
+
+
+def _pose_settings(pose: dict, file: Path) -> dict:
+    """[processing.pose]: the pose backend's settings (RTMPoseBackend's fields), names and types checked."""
+    import dataclasses
+
+    from takeoff.pose.backends import RTMPoseBackend
+
+    kinds = {"str": "string", "int": "integer", "float": "number", "bool": "bool"}
+    fields = {f.name: kinds[str(f.type).split()[0]] for f in dataclasses.fields(RTMPoseBackend)
+              if f.init and f.name != "name" and not f.name.startswith("_")}
+    _known(pose, "processing.pose", file, allowed=tuple(fields))
+    for key in pose:
+        _value(pose, key, fields[key], file, "processing.pose")
+    return dict(pose)
 
 
 def load_session(folder: str | Path) -> Session:
@@ -138,36 +295,42 @@ def load_session(folder: str | Path) -> Session:
         raw = tomllib.loads(file.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"not valid TOML: {exc}", file) from None
+    _known(raw, "top level", file)
 
-    h = raw.get("hill", {})
+    h = _table(raw, "hill", file)
     density = _number(h, "air_density_kg_m3", file, "hill", positive=True)
     altitude = _number(h, "altitude_m", file, "hill")
     temperature = _number(h, "temperature_c", file, "hill")
     if density is None and altitude is None:
         raise InputError("[hill] needs air_density_kg_m3, or altitude_m (and temperature_c)", file)
-    wind = tuple(float(w) for w in h.get("wind_m_s", (0.0, 0.0, 0.0)))
-    if len(wind) != 3:
-        raise InputError("[hill] wind_m_s must have 3 components (table frame)", file)
-    import math
     hill = Hill(
-        name=str(h.get("name", "")),
-        table_inclination_rad=math.radians(_number(h, "table_inclination_deg", file, "hill", default=10.5)),
+        name=str(_value(h, "name", "name", file, "hill", "")),
+        table_inclination_rad=math.radians(_number(h, "table_inclination_deg", file, "hill", default=10.5,
+                                                   check=(lambda v: 0 <= v < 45, ">= 0 and < 45 (degrees)"))),
         table_length_m=_number(h, "table_length_m", file, "hill", default=6.45, positive=True),
-        friction=_number(h, "friction", file, "hill", default=0.018),
-        air_density_kg_m3=density, altitude_m=altitude, temperature_c=temperature, wind_m_s=wind)  # type: ignore[arg-type]
+        friction=_number(h, "friction", file, "hill", default=0.018,
+                         check=(lambda v: 0 <= v < 1, ">= 0 and < 1 (the ski-snow friction coefficient)")),
+        air_density_kg_m3=density, altitude_m=altitude, temperature_c=temperature,
+        wind_m_s=_wind(h, file))  # type: ignore[arg-type]
 
-    c = raw.get("cameras")
+    c = _table(raw, "cameras", file)
     if not c or not c.get("names"):
         raise InputError("[cameras] names = [...] is missing (two or more camera names)", file)
-    names = tuple(str(n) for n in c["names"])
+    names_list = _value(c, "names", "list", file, "cameras")
+    if not all(KINDS["name"][0](n) for n in names_list):
+        raise InputError(f"[cameras] names must be a list of names in quotes, found {names_list!r}", file)
+    names = tuple(str(n) for n in names_list)
     if len(names) < 2:
         raise InputError(f"[cameras] needs two or more cameras for triangulation, found {list(names)}", file)
+    if len(set(names)) < len(names):
+        raise InputError(f"[cameras] names lists a camera twice: {list(names)}", file)
     fps = _number(c, "fps", file, "cameras", positive=True)
     if fps is None:
         raise InputError("[cameras] fps is missing (frames per second of the videos, e.g. 120)", file)
-    calib = _path(folder, c.get("calibration"))
-    calib_frame = _path(folder, c.get("calibration_frame"))
-    calib_points = {str(k): folder / v for k, v in c.get("calibration_points", {}).items()}
+    calib = _path(folder, _value(c, "calibration", "string", file, "cameras"))
+    calib_frame = _path(folder, _value(c, "calibration_frame", "string", file, "cameras"))
+    calib_points = {str(k): folder / v for k, v in _mapping(c, "calibration_points", "string", file,
+                                                            "cameras").items()}
     if calib is None and calib_frame is None:
         raise InputError("[cameras] needs calibration = 'FILE.toml|FILE.qca.txt' or calibration_frame + "
                          "calibration_points", file)
@@ -179,11 +342,12 @@ def load_session(folder: str | Path) -> Session:
         if missing:
             raise InputError(f"[cameras] calibration_points lacks cameras {missing}", file)
     cameras = CameraSetup(names=names, fps=fps, calibration=calib, calibration_frame=calib_frame,
-                          calibration_points=calib_points, lens_distortion=bool(c.get("lens_distortion", False)))
+                          calibration_points=calib_points,
+                          lens_distortion=_value(c, "lens_distortion", "bool", file, "cameras", False))
 
     athletes: dict[str, AthleteSpec] = {}
-    for i, a in enumerate(raw.get("athletes", [])):
-        aid = str(a.get("id", "")).strip()
+    for i, a in enumerate(_tables(raw, "athletes", file, "athletes")):
+        aid = str(_value(a, "id", "name", file, f"[[athletes]] entry {i + 1}:", "")).strip()
         if not aid:
             raise InputError(f"[[athletes]] entry {i + 1} has no id", file)
         height = _number(a, "height_m", file, f"athletes {aid}", positive=True)
@@ -192,42 +356,38 @@ def load_session(folder: str | Path) -> Session:
             raise InputError(f"athlete {aid} needs height_m and mass_kg (scaling and strength depend on them)", file)
         if not 1.2 < height < 2.3:
             raise InputError(f"athlete {aid}: height_m = {height} is not a plausible height in metres", file)
-        athletes[aid] = AthleteSpec(aid, str(a.get("name", aid)), height, mass)
+        if not 20 <= mass <= 200:
+            raise InputError(f"athlete {aid}: mass_kg = {mass} is not a plausible body mass in kilograms "
+                             "(expected 20-200)", file)
+        athletes[aid] = AthleteSpec(aid, str(_value(a, "name", "name", file, f"athletes {aid}", aid)), height, mass)
     if not athletes:
         raise InputError("no [[athletes]] in the session", file)
 
-    p = raw.get("processing", {})
-    known = {"pose_backend", "skeleton", "sync", "offsets", "min_confidence", "max_reprojection_px",
-             "filter_cutoff_hz"}
-    processing = Processing(
-        pose_backend=str(p.get("pose_backend", "rtmpose")), skeleton=str(p.get("skeleton", "halpe26")),
-        sync=str(p.get("sync", "event")), offsets={str(k): float(v) for k, v in p.get("offsets", {}).items()},
-        min_confidence=float(p.get("min_confidence", 0.3)),
-        max_reprojection_px=float(p.get("max_reprojection_px", 15.0)),
-        filter_cutoff_hz=_number(p, "filter_cutoff_hz", file, "processing", positive=True),
-        extra={k: v for k, v in p.items() if k not in known})
-    if processing.sync not in ("event", "xcorr", "fixed"):
-        raise InputError(f"[processing] sync must be event, xcorr or fixed, found {processing.sync!r}", file)
-
-    jumps = _resolve_jumps(folder, file, raw.get("jumps", {}), names, athletes)
-    return Session(folder=folder, name=str(raw.get("session", {}).get("name", folder.name)), hill=hill,
+    processing = _processing(_table(raw, "processing", file), file, names)
+    jumps = _resolve_jumps(folder, file, _table(raw, "jumps", file), names, athletes)
+    session = _table(raw, "session", file)
+    return Session(folder=folder, name=str(_value(session, "name", "name", file, "session", folder.name)), hill=hill,
                    cameras=cameras, athletes=athletes, jumps=tuple(jumps), processing=processing, raw=raw)
 
 
 def _resolve_jumps(folder: Path, file: Path, spec: dict, cameras: tuple[str, ...],
                    athletes: dict[str, AthleteSpec]) -> list[JumpSpec]:
     jumps: list[JumpSpec] = []
-    for i, j in enumerate(spec.get("list", [])):
-        athlete, jump = str(j.get("athlete", "")), str(j.get("jump", ""))
+    for i, j in enumerate(_tables(spec, "list", file, "jumps.list")):
+        where = f"[[jumps.list]] entry {i + 1}:"
+        athlete = str(_value(j, "athlete", "name", file, where, ""))
+        jump = str(_value(j, "jump", "name", file, where, ""))
         if athlete not in athletes:
             raise InputError(f"[[jumps.list]] entry {i + 1}: athlete {athlete!r} is not in [[athletes]]", file)
-        videos = {str(k): folder / v for k, v in j.get("videos", {}).items()}
-        keypoints = {str(k): folder / v for k, v in j.get("keypoints", {}).items()}
-        rf = j.get("release_frame")
-        jumps.append(JumpSpec(athlete, jump or str(i + 1), videos, keypoints, None if rf is None else int(rf)))
+        videos = {str(k): folder / v for k, v in _mapping(j, "videos", "string", file, where).items()}
+        keypoints = {str(k): folder / v for k, v in _mapping(j, "keypoints", "string", file, where).items()}
+        rf = _value(j, "release_frame", "integer", file, where)
+        if rf is not None and rf < 0:
+            raise InputError(f"{where} release_frame must be >= 0 (a frame index of the clip), found {rf}", file)
+        jumps.append(JumpSpec(athlete, jump or str(i + 1), videos, keypoints, rf))
     if not jumps:
-        jumps = _jumps_by_rule(folder, file, str(spec.get("rule", "{athlete}_{jump}_{camera}.mp4")), cameras,
-                               athletes)
+        rule = _value(spec, "rule", "string", file, "jumps", "{athlete}_{jump}_{camera}.mp4")
+        jumps = _jumps_by_rule(folder, file, rule, cameras, athletes)
     if not jumps:
         raise InputError("no jumps found: put videos named like the [jumps] rule into videos/, "
                          "or list them under [[jumps.list]]", folder)
@@ -271,18 +431,24 @@ def _jumps_by_rule(folder: Path, file: Path, rule: str, cameras, athletes) -> li
 
 
 def check_jump_inputs(session: Session, jump: JumpSpec) -> None:
-    """Raise InputError (naming the file and the fix) if a jump lacks a camera's video or keypoints."""
+    """Raise InputError (naming the file and the fix) if a jump lacks a camera's video or keypoints, or a video
+    cannot be read, runs at another frame rate than [cameras] fps or ends before the release_frame."""
+    from takeoff.pipeline.input_checks import check_release_frame, check_videos, expected_keypoints
+
     for cam in session.cameras.names:
         if cam in jump.keypoints:
             if not jump.keypoints[cam].exists():
                 raise InputError(f"keypoints of camera {cam} for jump {jump.key} not found", jump.keypoints[cam])
             continue
+        if session.processing.pose_backend == "import":
+            raise InputError(f"jump {jump.key}: pose_backend = 'import' needs precomputed keypoints of camera "
+                             f"{cam!r}; expected {expected_keypoints(session, jump, cam)} in the session folder "
+                             "(or keypoints = {...} in its [[jumps.list]] entry)", session.folder)
         if cam not in jump.videos:
             raise InputError(f"jump {jump.key}: no video and no keypoints for camera {cam!r} "
                              f"(expected e.g. videos/{jump.athlete}_{jump.jump}_{cam}.mp4)", session.folder)
-        if not jump.videos[cam].exists():
-            raise InputError(f"video of camera {cam} for jump {jump.key} not found", jump.videos[cam])
     extra = sorted(set(jump.videos) - set(session.cameras.names))
     if extra:
         raise InputError(f"jump {jump.key} has videos of cameras {extra} that [cameras] names lacks; add them "
                          "to [cameras] names and to the calibration", session.file)
+    check_release_frame(session, jump, check_videos(session, jump))

@@ -72,13 +72,14 @@ def run_pose(args: argparse.Namespace) -> int:
     import numpy as np
 
     from takeoff.errors import InputError
-    from takeoff.fileio import atomic_write_text, refuse_to_overwrite_input
+    from takeoff.fileio import atomic_write_text, check_outputs, refuse_to_overwrite_input
     from takeoff.keypoints import write_keypoints_csv
     from takeoff.pose.backends import estimate_cameras
     from takeoff.pose.cleaning import CleaningSettings
     from takeoff.pose.video import list_videos
 
     videos = {v.stem: v for v in list_videos(args.videos)}
+    check_outputs(folders={"--out": args.out}, inputs=[*videos.values(), args.keypoints])
     if args.backend == "import" and not args.keypoints:
         raise InputError("--backend import needs --keypoints DIR")
     settings = ({"keypoints": args.keypoints, "skeleton": args.skeleton} if args.backend == "import" else
@@ -116,9 +117,11 @@ def run_pose(args: argparse.Namespace) -> int:
 
 def run_sync(args: argparse.Namespace) -> int:
     from takeoff.errors import InputError
+    from takeoff.fileio import check_outputs
     from takeoff.keypoints import load_keypoints, write_keypoints_csv
     from takeoff.sync import apply_offsets, synchronise_report
 
+    check_outputs(folders={"--out": args.out}, inputs=[args.keypoints])
     src = Path(args.keypoints)
     csvs = sorted(src.glob("*.csv")) if src.is_dir() else []
     # a folder written by `takeoff pose` holds <cam>.csv files beside pose_summary.json
@@ -131,7 +134,7 @@ def run_sync(args: argparse.Namespace) -> int:
         if len(set(rates.values())) > 1:
             raise InputError(f"cameras have different frame rates {rates}", summary_file)
         fps = next(iter(rates.values()), None)
-    fps = fps or 60.0
+    fps = 60.0 if fps is None else fps   # 0 or less is refused by the synchronisation
     for s in series.values():
         s.fps = fps
     if not args.raw:
