@@ -67,5 +67,5 @@ def example_result(n: int = 40, jump: str = "J1", video: str | None = None, seed
         reserves=NamedArray(("lumbar_extension_reserve",), np.zeros((n, 1)), "N·m"),
         torque_contributions=tc,
         quality={"residual_force_rms_N": 0.001, "residual_moment_rms_Nm": 0.001, "max_reserve_Nm": 0.0,
-                 "frames_filled": 2, "status": "ok"},
+                 "points_filled": 2, "status": "ok"},
         settings={"filter_cutoff_hz": 8.0})

@@ -87,7 +87,45 @@ def test_mcap_reads_back(tmp_path):
     for topic in ("/scene", "/tf", "/camera/cam1/keypoints", "/camera/cam2/calibration", "/plot/grf",
                   "/plot/activations", "/camera/cam1/image"):
         assert counts[topic] == r.n_frames, topic
-    assert last["/scene"] == pytest.approx((r.time[-1] - r.time[0]) * 1e9, abs=1)
+    assert last["/scene"] == pytest.approx(r.time[-1] * 1e9, abs=1)   # log time = synchronised video time
+    assert len(summary.schemas) == len({s.name for s in summary.schemas.values()})   # one record per schema
+
+
+def test_mcap_images_are_the_frames_the_keypoints_came_from(tmp_path):
+    """A clip analysed from synchronised frame 3 on, with cam1's video shifted by +1.4 frames: the image
+    logged with analysed frame i is video frame round(3 + i + 1.4), and it is logged at that frame's time,
+    between the frame's other messages (the file is in log-time order)."""
+    from dataclasses import replace
+
+    import cv2
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    video = tmp_path / "cam.mp4"
+    _write_video(video)   # frame k is a flat grey of k * 5
+    r = example_result(n=30, video=str(video))
+    r = replace(r, time=r.time + 3 / r.fps, cameras=[replace(r.cameras[0], frame_offset=1.4)] + r.cameras[1:])
+    out = write_mcap(r, tmp_path / "jump.mcap", images=True, image_scale=0.5)
+    grey, times = [], []
+    with open(out, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
+        for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+            times.append(message.log_time)
+            if channel.topic == "/camera/cam1/image":
+                assert message.log_time == round(r.time[message.sequence] * 1e9)
+                img = cv2.imdecode(np.frombuffer(decoded.data, np.uint8), cv2.IMREAD_GRAYSCALE)
+                grey.append((message.sequence, float(img.mean())))
+    assert all(b >= a for a, b in zip(times, times[1:]))
+    assert [k for k, _ in grey] == list(range(r.n_frames))
+    cap = cv2.VideoCapture(str(video))   # the video's own frames, as decoded, to tell which one each image is
+    frames = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        frames.append(float(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).mean()))
+    shown = [int(np.argmin(np.abs(np.array(frames) - g))) for _, g in grey]
+    assert shown == [round(3 + i + 1.4) for i in range(r.n_frames)]
 
 
 def test_csv_tables_load_with_pandas(tmp_path):

@@ -5,6 +5,7 @@ import json
 import re
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from takeoff.errors import InputError
@@ -22,8 +23,8 @@ def validation(tmp_path_factory):
 
 
 def test_validation_errors_stay_at_their_measured_level(validation):
-    """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 6.7 %) and joint angles <= 3 deg
-    (measured 2.91 deg); moments and activations guarded at their measured level (0.86 N·m/kg, 0.21)."""
+    """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 6.5 %) and joint angles <= 3 deg
+    (measured 2.60 deg); moments and activations guarded at their measured level (0.85 N·m/kg, 0.19)."""
     (key, e), = validation["jumps"].items()
     assert "error" not in e, e
     assert e["grf_pct_bw"] <= 10.0, e
@@ -56,8 +57,16 @@ def test_outputs_of_a_run(validation):
 
     out = Path(validation["out"]) / "results"
     jump = out / "jumps"
-    for suffix in (".mcap", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", ".result.npz"):
+    for suffix in (".mcap", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", ".result.npz", "_model.json"):
         assert (jump / f"A01_J1{suffix}").is_file(), suffix
+    header = (jump / "A01_J1_ik.mot").read_text().split("endheader")[0]
+    assert "frame=table" in header and "gravity=1.78712 -9.64244 0" in header   # the demo's 10.5 deg table
+    from takeoff.kinematics.motion import read_motion
+    from takeoff.model import load_model
+
+    model = load_model(jump / "A01_J1_model.json")      # the scaled model reads the motion it was fitted with
+    t, q = read_motion(jump / "A01_J1_ik.mot", model)
+    assert q.shape == (len(t), model.n_coordinates) and np.isfinite(q).all()
     assert (out / "athletes" / "A01_report.pdf").stat().st_size > 10_000
     assert (out / "session_summary.csv").is_file() and (out / "run.log").is_file()
     rows = json.loads((out / "session_summary.json").read_text())
@@ -86,6 +95,35 @@ def test_a_failing_jump_does_not_stop_the_others(small_session, tmp_path):
     assert status["B02"].startswith("failed: keypoints")
     log = (tmp_path / "out" / "run.log").read_text()
     assert "B02_J1: FAILED in stage keypoints" in log and "cam2.csv" in log
+
+
+def test_a_rerun_of_one_athlete_keeps_the_others_and_drops_stale_files(small_session, tmp_path):
+    """``--only B02`` after a full run: the session summary keeps A01's row, run.log keeps the first run; a
+    jump that now fails loses the earlier run's outputs; a killed write's temporary file is removed."""
+    out = tmp_path / "out"
+    first = run_session(small_session, out, images=False, quiet=True)
+    assert [r["status"] for r in first["rows"]] == ["ok", "ok"]
+    jumps = out / "jumps"
+    assert (jumps / "B02_J1.mcap").is_file() and (jumps / "B02_J1_ik.mot").is_file()
+    killed = jumps / ".A01_J1.result.npz.6zy2xl5b.tmp.npz"
+    killed.write_bytes(b"partial")
+    bad = small_session / "keypoints" / "B02_J1" / "cam2.csv"
+    text = bad.read_text()
+    bad.write_text(text.replace("frame,keypoint", "frame,kp"))
+    try:
+        again = run_session(small_session, out, images=False, quiet=True, only="B02")
+    finally:
+        bad.write_text(text)
+    assert again["rows"][0]["status"].startswith("failed: keypoints")
+    assert "output files of an earlier run" in again["rows"][0]["error"]
+    assert not any(jumps.glob("B02_J1*")) and (jumps / "A01_J1.mcap").is_file()
+    assert not killed.exists()
+    rows = json.loads((out / "session_summary.json").read_text())
+    assert [(r["athlete"], r["status"][:6]) for r in rows] == [("A01", "ok"), ("B02", "failed")]
+    summary = pd.read_csv(out / "session_summary.csv")
+    assert list(summary["athlete"]) == ["A01", "B02"]
+    log = (out / "run.log").read_text()
+    assert log.count("takeoff run of session") == 2 and "A01_J1: ok" in log and "B02_J1: FAILED" in log
 
 
 def test_bad_sessions_name_the_file_and_the_fix(small_session, tmp_path):

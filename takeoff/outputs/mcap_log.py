@@ -1,7 +1,7 @@
 """One MCAP log per jump, for Foxglove Studio / Lichtblick, using the Foxglove well-known Protobuf schemas
 from ``foxglove-schemas-protobuf`` (no hand-written copies) and JSON channels for plot-ready time series.
 
-Topics (log time = synchronised video time of each frame, ns from the first frame):
+Topics (log time = the synchronised video time of each frame, ``time_s``, in ns; messages in log-time order):
 
 - ``/camera/<cam>/image``        foxglove.CompressedImage (JPEG, downscaled; optional, needs the video)
 - ``/camera/<cam>/keypoints``    foxglove.ImageAnnotations (2D keypoints in the image's pixels)
@@ -48,8 +48,8 @@ def bones_for(names: tuple[str, ...]) -> list[tuple[int, int]]:
     return [(idx[a], idx[b]) for a, b in BONES if a in idx and b in idx]
 
 
-def _ns(t: float, t0: float) -> int:
-    return int(round((t - t0) * 1e9))
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
 
 
 def _stamp(msg_ts, ns: int) -> None:
@@ -97,7 +97,8 @@ def _series_groups(r: JumpResult) -> dict[str, dict[str, np.ndarray]]:
     if r.activations is not None:
         g["activations"] = {n: r.activations.values[:, i] for i, n in enumerate(r.activations.names)}
     if r.reserves is not None:
-        g["reserves"] = {f"{n}_Nm": r.reserves.values[:, i] for i, n in enumerate(r.reserves.names)}
+        g["reserves"] = {f"{n}_{u.replace('·', '')}": r.reserves.values[:, i]
+                         for i, (n, u) in enumerate(zip(r.reserves.names, r.reserves.units))}
     return g
 
 
@@ -107,8 +108,16 @@ def _json_schema(fields: list[str]) -> bytes:
     return json.dumps({"type": "object", "properties": props}).encode()
 
 
-def _image_frames(video: str, n_frames: int, offset: float, scale: float):
-    """Yield (index, JPEG bytes, width, height) for frames ``round(i + offset)`` of the video."""
+def video_frame_indices(time: np.ndarray, fps: float, offset: float) -> np.ndarray:
+    """(n,) int: the frame of a camera's video each analysed frame was computed from. Row i of the result is
+    the synchronised frame ``time[i] * fps`` (the clip may start after frame 0), which is that camera's video
+    frame ``time[i] * fps + offset`` (``offset``: its synchronisation shift, frames)."""
+    return np.round(np.asarray(time, float) * fps + offset).astype(int)
+
+
+def _image_frames(video: str, targets: np.ndarray, scale: float):
+    """Yield (index, JPEG bytes, width, height) for each analysed frame ``index``: video frame ``targets[index]``
+    (non-decreasing; frames before the video's start are skipped)."""
     import cv2
     cap = cv2.VideoCapture(video)
     if not cap.isOpened():
@@ -116,8 +125,7 @@ def _image_frames(video: str, n_frames: int, offset: float, scale: float):
     try:
         pos = -1
         frame = None
-        for i in range(n_frames):
-            target = int(round(i + offset))
+        for i, target in enumerate(int(v) for v in targets):
             if target < 0:
                 continue
             while pos < target:
@@ -141,14 +149,12 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
     from foxglove_schemas_protobuf.Color_pb2 import Color
     from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
     from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
-    from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
     from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
     from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
     from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
     from foxglove_schemas_protobuf.Point2_pb2 import Point2
     from foxglove_schemas_protobuf.Point3_pb2 import Point3
     from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
-    from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
     from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
     from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
     from mcap.well_known import MessageEncoding, SchemaEncoding
@@ -156,8 +162,9 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
 
     from takeoff import __version__
 
+    from mcap_protobuf.schema import register_schema
+
     r = result
-    t0 = float(r.time[0])
     path = Path(path)
 
     def color(rr, gg, bb, a=1.0):
@@ -192,7 +199,20 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
     cam_quats = {cam.name: _quat_from_matrix(cam.R.T) for cam in r.cameras}
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         w = Writer(fh)
-        raw = w._writer  # the underlying mcap.writer.Writer, for the JSON channels
+        raw = w._writer  # the underlying mcap.writer.Writer: JSON channels, and one schema record per Protobuf type
+        proto_schemas: dict[str, int] = {}
+        proto_channels: dict[str, int] = {}
+
+        def put(topic: str, message, ns: int, sequence: int) -> None:
+            if topic not in proto_channels:
+                kind = type(message).DESCRIPTOR.full_name
+                if kind not in proto_schemas:
+                    proto_schemas[kind] = register_schema(raw, type(message))
+                proto_channels[topic] = raw.register_channel(topic=topic, message_encoding=MessageEncoding.Protobuf,
+                                                             schema_id=proto_schemas[kind])
+            raw.add_message(channel_id=proto_channels[topic], log_time=ns, publish_time=ns, sequence=sequence,
+                            data=message.SerializeToString())
+
         meta = {"athlete_id": r.athlete.id, "athlete_name": r.athlete.name, "height_m": f"{r.athlete.height_m}",
                 "mass_kg": f"{r.athlete.mass_kg}", "jump": r.jump, "session": r.session,
                 "software": f"takeoff {__version__}", "fps": f"{r.fps}",
@@ -206,8 +226,15 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                                       data=_json_schema(list(fields)))
             json_channels[name] = raw.register_channel(topic=f"/plot/{name}", message_encoding=MessageEncoding.JSON,
                                                        schema_id=sid)
+        videos = {}   # camera -> iterator of (frame, JPEG, width, height), read along with the other messages
+        if images:
+            for cam in r.cameras:
+                if cam.video and Path(cam.video).exists():
+                    videos[cam.name] = _image_frames(cam.video, video_frame_indices(r.time, r.fps, cam.frame_offset),
+                                                     image_scale)
+        pending = {name: next(it, None) for name, it in videos.items()}
         for i in range(r.n_frames):
-            ns = _ns(float(r.time[i]), t0)
+            ns = _ns(float(r.time[i]))
             # --- time series
             for name, fields in groups.items():
                 row = {"time_s": float(r.time[i])}
@@ -231,7 +258,7 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                 c = -Rwc @ cam.t
                 tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in c)
                 (tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w) = cam_quats[cam.name]
-            w.write_message("/tf", tfs, log_time=ns, publish_time=ns, sequence=i)
+            put("/tf", tfs, ns, i)
             # --- 3D scene
             scene = SceneUpdate()
             ent = scene.entities.add(frame_id="table", id="athlete", frame_locked=False)
@@ -269,11 +296,11 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
             cube.pose.orientation.w = 1.0
             cube.size.x, cube.size.y, cube.size.z = table_length_m, 0.02, table_width_m
             table.cubes.append(cube)
-            w.write_message("/scene", scene, log_time=ns, publish_time=ns, sequence=i)
+            put("/scene", scene, ns, i)
             # --- per camera: calibration + keypoints
             for cam in r.cameras:
                 kp = r.keypoints_2d.get(cam.name)
-                s = image_scale if images and cam.video else 1.0
+                s = image_scale if cam.name in videos else 1.0
                 cal = CameraCalibration(frame_id=f"camera_{cam.name}", width=int(cam.image_size[0] * s),
                                         height=int(cam.image_size[1] * s), distortion_model="plumb_bob")
                 _stamp(cal.timestamp, ns)
@@ -282,7 +309,7 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                 cal.K.extend(float(v) for v in K.ravel())
                 cal.R.extend([1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0])
                 cal.P.extend(float(v) for v in np.hstack([K, np.zeros((3, 1))]).ravel())
-                w.write_message(f"/camera/{cam.name}/calibration", cal, log_time=ns, publish_time=ns, sequence=i)
+                put(f"/camera/{cam.name}/calibration", cal, ns, i)
                 if kp is not None:
                     ann = ImageAnnotations()
                     pa = ann.points.add(type=PointsAnnotation.POINTS, thickness=6.0,
@@ -291,15 +318,13 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                     for x, y, conf in kp[i]:
                         if np.isfinite(x) and np.isfinite(y):
                             pa.points.append(Point2(x=float(x) * s, y=float(y) * s))
-                    w.write_message(f"/camera/{cam.name}/keypoints", ann, log_time=ns, publish_time=ns, sequence=i)
-        if images:
-            for cam in r.cameras:
-                if not cam.video or not Path(cam.video).exists():
-                    continue
-                for i, jpeg, width, height in _image_frames(cam.video, r.n_frames, cam.frame_offset, image_scale):
-                    ns = _ns(float(r.time[i]), t0)
+                    put(f"/camera/{cam.name}/keypoints", ann, ns, i)
+                got = pending.get(cam.name)
+                if got is not None and got[0] == i:
+                    jpeg = got[1]
                     img = CompressedImage(frame_id=f"camera_{cam.name}", format="jpeg", data=jpeg)
                     _stamp(img.timestamp, ns)
-                    w.write_message(f"/camera/{cam.name}/image", img, log_time=ns, publish_time=ns, sequence=i)
+                    put(f"/camera/{cam.name}/image", img, ns, i)
+                    pending[cam.name] = next(videos[cam.name], None)
         w.finish()
     return path

@@ -32,7 +32,9 @@ def total_grf(r: JumpResult) -> np.ndarray:
 
 def jump_timeseries(r: JumpResult) -> pd.DataFrame:
     """One row per frame; column names carry units (``knee_angle_r_deg``, ``grf_right_normal_BW``...)."""
-    cols: dict[str, np.ndarray] = {"frame": np.arange(r.n_frames), "time_s": r.time}
+    # frame: the synchronised video frame (the reference camera's), which a clip trimmed to the frames every
+    # camera covers does not start at 0
+    cols: dict[str, np.ndarray] = {"frame": np.round(r.time * r.fps).astype(int), "time_s": r.time}
     if r.release_index is not None:
         cols["time_to_release_s"] = r.time - r.time[r.release_index]
     for i, (n, u) in enumerate(zip(r.coordinates.names, r.coordinates.units)):
@@ -66,14 +68,20 @@ def jump_timeseries(r: JumpResult) -> pd.DataFrame:
         for i, n in enumerate(r.activations.names):
             cols[f"activation_{n}"] = r.activations.values[:, i]
     if r.reserves is not None:
-        for i, n in enumerate(r.reserves.names):
-            cols[f"reserve_{n}_Nm"] = r.reserves.values[:, i]
+        for i, (n, u) in enumerate(zip(r.reserves.names, r.reserves.units)):
+            cols[f"reserve_{n}_{u.replace('·', '')}"] = r.reserves.values[:, i]
     cols["marker_rmse_m"] = r.marker_error
     finite = np.isfinite(r.reprojection_error)
     count = finite.sum(axis=1)
     cols["reprojection_mean_px"] = np.where(count > 0, np.where(finite, r.reprojection_error, 0).sum(axis=1)
                                             / np.maximum(count, 1), np.nan)
     return pd.DataFrame(cols)
+
+
+# the extensor moments of the push, as the largest of minus the coordinate's moment up to release (the models'
+# hip_flexion, knee_angle and ankle_angle are positive in flexion and dorsiflexion): coordinate, action
+PEAK_MOMENTS = (("hip_flexion", "hip_extension"), ("knee_angle", "knee_extension"),
+                ("ankle_angle", "ankle_plantarflexion"))
 
 
 def _num(v) -> float:
@@ -102,15 +110,20 @@ def jump_summary(r: JumpResult) -> dict:
             "aero_lift_at_release_N": float(aero[rel, 1]),
             "residual_force_rms_N": _num(q.get("residual_force_rms_N")),
             "residual_moment_rms_Nm": _num(q.get("residual_moment_rms_Nm")),
+            "residual_force_rms_flight_N": _num(q.get("residual_force_rms_flight_N")),
+            "residual_moment_rms_flight_Nm": _num(q.get("residual_moment_rms_flight_Nm")),
             "max_reserve_Nm": _num(q.get("max_reserve_Nm")),
-            "frames_filled": int(q.get("frames_filled") or 0),
+            "points_filled": int(q.get("points_filled") or 0),
             "status": q.get("status", "ok"),
             "warnings": "; ".join(q.get("warnings") or []),
         }
-    for coord in ("hip_flexion_r", "knee_angle_r", "ankle_angle_r", "hip_flexion_l", "knee_angle_l", "ankle_angle_l"):
-        name = f"{coord}_moment"
-        if name in r.joint_moments:
-            row[f"peak_{name}_Nm_per_kg"] = float(np.nanmax(np.abs(r.joint_moments[name])) / r.athlete.mass_kg)
+    on_table = slice(0, rel + 1)
+    for side in ("r", "l"):
+        for coord, action in PEAK_MOMENTS:
+            name = f"{coord}_{side}_moment"
+            if name in r.joint_moments:
+                extensor = -np.asarray(r.joint_moments[name])[on_table] / r.athlete.mass_kg
+                row[f"peak_{action}_{side}_moment_Nm_per_kg"] = float(np.nanmax(extensor))
     return row
 
 

@@ -4,6 +4,7 @@ per part), joint moments (N·m/kg), muscle activations and torque contributions 
 table of peak values and take-off speed. Time axis: time to release (s; 0 = release from the table)."""
 from __future__ import annotations
 
+import textwrap
 from functools import partial
 from pathlib import Path
 
@@ -92,6 +93,20 @@ def _fmt(v, digits=2):
     return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
 
 
+def _notes(fig, notes: list[tuple[str, str]], top: float, bottom: float, width: int = 200, step: float = 0.019):
+    """Failed jumps and warnings (text, colour) as wrapped lines from ``top`` down to ``bottom`` (figure
+    fractions); what does not fit is counted in a last line that points to the summary CSV."""
+    y = top
+    for k, (text, col) in enumerate(notes):
+        lines = textwrap.wrap(text, width, subsequent_indent="    ")
+        if y - step * len(lines) < bottom:
+            fig.text(0.05, y, f"… {len(notes) - k} more: see the warnings and error columns of the summary CSV",
+                     fontsize=7, va="top", color="grey")
+            return
+        fig.text(0.05, y, "\n".join(lines), fontsize=7, va="top", color=col, linespacing=1.3)
+        y -= step * len(lines) + 0.006
+
+
 def write_athlete_report(results: list[JumpResult], path: str | Path, failed: list[dict] | None = None) -> Path:
     """Write the PDF report of one athlete's jumps (``results``, same athlete) to ``path`` atomically.
     ``failed``: rows {jump, stage, error} of jumps that did not complete, listed on the cover."""
@@ -111,28 +126,30 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig.text(0.05, 0.92, f"Take-off analysis — {a.name}", fontsize=20, weight="bold")
         fig.text(0.05, 0.87, f"athlete {a.id} · height {a.height_m:.2f} m · mass {a.mass_kg:.1f} kg · "
                              f"session {results[0].session} · {len(results)} jump(s)", fontsize=11)
-        fig.text(0.05, 0.83, "Data quality: how far to trust each curve. Reprojection error of the triangulated "
-                             "keypoints, marker RMSE of the model fit, residual forces at the pelvis after the GRF "
-                             "estimate, the largest reserve torque of static optimisation.", fontsize=9, wrap=True)
-        ax = fig.add_axes((0.05, 0.35, 0.9, 0.45))
+        fig.text(0.05, 0.845, textwrap.fill(
+            "Data quality: how far to trust each curve. Reprojection error of the triangulated keypoints, marker "
+            "RMSE of the model fit, the residual force and moment at the pelvis (RMS of the three axes) on the table "
+            "after the GRF estimate and in the flight after release, where no force can absorb them (moments there "
+            "are less reliable), the largest reserve torque of static optimisation, the keypoint samples filled in "
+            "gaps.", 150), fontsize=9, va="top")
+        ax = fig.add_axes((0.05, 0.47, 0.9, 0.28))
         header = ["jump", "frames", "cameras", "reprojection\nerror (px)", "marker\nRMSE (cm)",
-                  "residual\nforce (N)", "residual\nmoment\n(N·m)", "max\nreserve\n(N·m)", "gap-filled\npoints",
+                  "residual\nforce (N)\ntable / flight", "residual\nmoment (N·m)\ntable / flight",
+                  "max\nreserve\n(N·m)", "gap-filled\npoints",
                   "status"]
         body = [[r["jump"], r["frames"], r["cameras"], _fmt(r["reprojection_mean_px"], 1),
-                 _fmt(100 * r["marker_rmse_mean_m"], 2), _fmt(r["residual_force_rms_N"], 1),
-                 _fmt(r["residual_moment_rms_Nm"], 1), _fmt(r["max_reserve_Nm"], 1), r["frames_filled"],
-                 r["status"] + (", check calibration" if r.get("warnings") else "")] for r in rows]
+                 _fmt(100 * r["marker_rmse_mean_m"], 2),
+                 f"{_fmt(r['residual_force_rms_N'], 1)} / {_fmt(r.get('residual_force_rms_flight_N'), 1)}",
+                 f"{_fmt(r['residual_moment_rms_Nm'], 1)} / {_fmt(r.get('residual_moment_rms_flight_Nm'), 1)}",
+                 _fmt(r["max_reserve_Nm"], 1), r["points_filled"],
+                 r["status"] + (", see warnings" if r.get("warnings") else "")] for r in rows]
         for f in failed or []:
             body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
-        _table(ax, header, body, fontsize=9, col_widths=[0.06, 0.07, 0.08, 0.11, 0.09, 0.09, 0.09, 0.08, 0.1, 0.18])
-        warned = [f"{r['jump']}: {r['warnings']}" for r in rows if r.get("warnings")]
-        if warned:
-            fig.text(0.05, 0.22, "Warnings: " + "; ".join(w[:240] for w in warned), fontsize=8, wrap=True,
-                     color="#a60")
-        if failed:
-            fig.text(0.05, 0.28, "Failed jumps: " + "; ".join(f"{f.get('jump')}: {f.get('error', '')[:120]}"
-                                                               for f in failed), fontsize=8, wrap=True, color="#a00")
+        _table(ax, header, body, fontsize=9, col_widths=[0.06, 0.06, 0.07, 0.1, 0.08, 0.12, 0.13, 0.08, 0.09, 0.15])
+        notes = [(f"failed: {f.get('jump')}: {f.get('error', '')}", "#a00") for f in failed or []]
+        notes += [(f"{r.jump}: {w}", "#a60") for r in results for w in r.quality.get("warnings") or []]
+        _notes(fig, notes, top=0.43, bottom=0.09)
         fig.text(0.05, 0.05, "Frame: table frame (X along the table in the direction of travel, Y normal to the "
                              "table, Z to the right). Time 0 = release from the table edge.", fontsize=8, color="grey")
         pdf.savefig(fig)
@@ -234,13 +251,15 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig.text(0.05, 0.92, "Peak values and take-off speed", fontsize=16, weight="bold")
         ax = fig.add_axes((0.05, 0.3, 0.9, 0.58))
         header = ["jump", "take-off\nspeed (m/s)", "peak GRF\nnormal (BW)", "mean GRF\nnormal (BW)",
-                  "drag at\nrelease (N)", "lift at\nrelease (N)", "peak hip\nmoment\n(N·m/kg)",
-                  "peak knee\nmoment\n(N·m/kg)", "peak ankle\nmoment\n(N·m/kg)"]
+                  "drag at\nrelease (N)", "lift at\nrelease (N)", "peak hip\nextension\nmoment R / L\n(N·m/kg)",
+                  "peak knee\nextension\nmoment R / L\n(N·m/kg)", "peak ankle\nplantarflexion\nmoment R / L\n(N·m/kg)"]
         body = [[r["jump"], _fmt(r["takeoff_speed_m_s"]), _fmt(r["peak_grf_normal_BW"]), _fmt(r["mean_grf_normal_BW"]),
                  _fmt(r["aero_drag_at_release_N"], 1), _fmt(r["aero_lift_at_release_N"], 1),
-                 _fmt(r.get("peak_hip_flexion_r_moment_Nm_per_kg")), _fmt(r.get("peak_knee_angle_r_moment_Nm_per_kg")),
-                 _fmt(r.get("peak_ankle_angle_r_moment_Nm_per_kg"))] for r in rows]
+                 *(f"{_fmt(r.get(f'peak_{a}_r_moment_Nm_per_kg'))} / {_fmt(r.get(f'peak_{a}_l_moment_Nm_per_kg'))}"
+                   for a in ("hip_extension", "knee_extension", "ankle_plantarflexion"))] for r in rows]
         _table(ax, header, body, fontsize=9)
+        fig.text(0.05, 0.885, "Joint moments: the largest extensor moment on the table (up to release), right / left, "
+                              "per kg of body mass.", fontsize=9)
         pdf.savefig(fig)
         plt.close(fig)
     return path

@@ -75,8 +75,12 @@ def find_jump(session: Session, key: str) -> JumpSpec:
 
 # --- stages --------------------------------------------------------------------------------------------------
 def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict:
-    """Camera -> KeypointSeries, from precomputed files or the pose backend; fps checked against the session."""
+    """Camera -> KeypointSeries, from precomputed files or the pose backend; fps checked against the session.
+    Precomputed keypoints are read first, and checked against their video's frame count and the release frame
+    before any pose estimation runs. Keypoints missing in every frame of a camera are warned about on stderr."""
     from takeoff.keypoints import load_keypoints
+    from takeoff.pipeline.input_checks import check_fps, check_release_frame, missing_keypoint_warnings, video_info
+    from takeoff.pose.importers import check_frame_count
 
     series = {}
     skeleton = session.processing.skeleton
@@ -86,24 +90,27 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict
             got = cache.run("keypoints", (file_digest(path), skeleton),
                             lambda p=path: load_keypoints([p], skeleton))
             s = next(iter(got.values()))
-            from dataclasses import replace
             series[cam] = replace(s, camera=cam, fps=s.fps or session.cameras.fps)
-        else:
+            if cam in jump.videos:
+                check_frame_count(series[cam], video_info(jump.videos[cam]).n_frames, jump.videos[cam])
+    check_release_frame(session, jump, {c: s.n_frames for c, s in series.items()})
+    for cam in session.cameras.names:
+        if cam not in series:
             from takeoff.pose import estimate_keypoints
             video = jump.videos[cam]
             s = estimate_keypoints(video, session.processing.pose_backend,
                                    {"skeleton": skeleton, **session.processing.extra.get("pose", {})},
                                    cache_dir=cache.folder / "pose" if cache.folder else None)
-            from dataclasses import replace
             series[cam] = replace(s, camera=cam)
-    fps = {c: s.fps for c, s in series.items() if s.fps}
-    for c, f in fps.items():
-        if abs(f - session.cameras.fps) > 0.01 * session.cameras.fps:
-            raise InputError(f"camera {c} runs at {f:g} fps but [cameras] fps = {session.cameras.fps:g}; "
-                             "all cameras of a jump must share one frame rate", jump.videos.get(c, session.file))
+    series = {cam: series[cam] for cam in session.cameras.names}
+    for c, s in series.items():
+        if s.fps:
+            check_fps(session, c, s.fps, jump.videos.get(c, session.file))
     counts = {c: s.n_frames for c, s in series.items()}
     if len(set(counts.values())) > 1 and session.processing.sync == "fixed" and not session.processing.offsets:
         raise InputError(f"cameras have different frame counts {counts}", session.file)
+    for w in missing_keypoint_warnings(series):
+        print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
     return series
 
 
@@ -206,15 +213,42 @@ def trim_triangulation(tri, first: int, last: int):
     return replace(tri, **arrays)
 
 
+# held at the model's default by the ski boot on the ski (the sole does not bend, the shell does not let the
+# heel roll), and not seen by the keypoints in any case (heel, toe and ankle move with the whole foot)
+BOOT_LOCKED = ("subtalar_angle_r", "subtalar_angle_l", "mtp_angle_r", "mtp_angle_l")
+# the forearm's and the hand's own rotations, which a skeleton without hand keypoints does not see
+HAND_COORDINATES = ("pro_sup_r", "pro_sup_l", "wrist_flex_r", "wrist_flex_l", "wrist_dev_r", "wrist_dev_l")
+HAND_KEYPOINTS = ("pinky", "index", "thumb")
+
+
+def take_off_model(names) -> Any:
+    """The default model with ``BOOT_LOCKED`` locked, and ``HAND_COORDINATES`` too when no keypoint of ``names``
+    is on a hand: IK holds them at the model's default pose (static optimisation leaves locked coordinates to
+    the boot and the ski), instead of letting noise swing them by tens of degrees."""
+    import copy
+
+    from takeoff.model import load_model
+    from takeoff.model.model import model_from_dict
+
+    base = load_model()
+    lock = set(BOOT_LOCKED)
+    if not any(h in n for n in names for h in HAND_KEYPOINTS):
+        lock |= set(HAND_COORDINATES)
+    doc = copy.deepcopy(base.document)
+    for c in doc["coordinates"]:
+        if c["name"] in lock:
+            c["locked"] = True
+    return model_from_dict(doc, base.path)
+
+
 def athlete_fit(height_m: float, mass_kg: float, points: np.ndarray, names, weights, fps: float, skeleton: str,
                 penalty_scale=None):
-    """The default model scaled to the athlete (segments from the 3D keypoints, height/mass for the rest) and
-    its inverse kinematics: direction-weighted by the estimated point noise, smoothed over the whole trial
-    (``takeoff.kinematics.fit_athlete``; penalty_scale as there)."""
+    """The take-off model (``take_off_model``) scaled to the athlete (segments from the 3D keypoints,
+    height/mass for the rest) and its inverse kinematics: direction-weighted by the estimated point noise,
+    smoothed over the whole trial (``takeoff.kinematics.fit_athlete``; penalty_scale as there)."""
     from takeoff.kinematics.athlete_fit import fit_athlete
-    from takeoff.model import load_model
 
-    return fit_athlete(load_model(), height_m, mass_kg, points, names, weights, fps, skeleton,
+    return fit_athlete(take_off_model(names), height_m, mass_kg, points, names, weights, fps, skeleton,
                        penalty_scale=penalty_scale)
 
 
@@ -240,6 +274,18 @@ def restore_fit(fit):
     from takeoff.model import model_from_dict
 
     return replace(fit, model=model_from_dict(fit.model)) if isinstance(fit.model, dict) else fit
+
+
+def on_the_table_until_release(detected: np.ndarray) -> np.ndarray:
+    """(n, 2) bool: each foot on the table from the clip's first frame to its last detected contact frame. A
+    take-off clip starts on the in-run and has no flight before the release, so a frame the detection misses
+    there (a foot a few cm off the table plane in the kinematics) is still contact."""
+    out = np.zeros_like(detected, dtype=bool)
+    for s in range(detected.shape[1]):
+        on = np.flatnonzero(detected[:, s])
+        if on.size:
+            out[: on[-1] + 1, s] = True
+    return out
 
 
 def release_index(model, q, time, table, given: int | None) -> int | None:
@@ -312,6 +358,9 @@ def process_jump(job: JumpJob) -> dict:
     warnings = [check["message"]] if check and check["flagged"] else []
     for w in warnings:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
+    from takeoff.pipeline.input_checks import missing_keypoint_warnings
+
+    warnings = missing_keypoint_warnings(series) + warnings   # stage_keypoints has printed these
     names = next(iter(synced.values())).names
     fps = session.cameras.fps
     tri = log.run("triangulation", lambda: cache.run(
@@ -356,7 +405,7 @@ def process_jump(job: JumpJob) -> dict:
         return release_penalty_scale(n, first_release(model, q_per_frame, cutoff_for(q_per_frame)), fps)
 
     fit = log.run("scaling + inverse kinematics", lambda: cache.run(
-        "athlete_fit", ("fit_athlete-v4", digest(points), digest(weights), spec.height_m, spec.mass_kg, p.skeleton,
+        "athlete_fit", ("fit_athlete-v5", digest(points), digest(weights), spec.height_m, spec.mass_kg, p.skeleton,
                         given, RELEASE_KINK, p.filter_cutoff_hz),
         lambda: picklable_fit(athlete_fit(spec.height_m, spec.mass_kg, points, names, weights, fps, p.skeleton,
                                           release_kink))))
@@ -379,7 +428,7 @@ def process_jump(job: JumpJob) -> dict:
     if given is not None:
         contact = np.repeat((np.arange(n) <= given)[:, None], 2, axis=1)
     else:
-        contact = detect_contact(model, q, t, table)
+        contact = on_the_table_until_release(detect_contact(model, q, t, table))
     rel = release_index(model, q, t, table, given)
     q, qd, qdd, com_info = log.run("CoM with flight physics", com_with_flight_physics, model, fit.per_frame.q, q, qd,
                                    qdd, t,
@@ -404,16 +453,23 @@ def process_jump(job: JumpJob) -> dict:
     resid = NamedArray(("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z"),
                        np.hstack([idr.pelvis_residual_force, idr.pelvis_residual_moment]), ("N",) * 3 + ("N·m",) * 3)
     contact_frames = est.contact.any(axis=1)
-    rf = idr.pelvis_residual_force[contact_frames] if contact_frames.any() else idr.pelvis_residual_force
-    rm = idr.pelvis_residual_moment[contact_frames] if contact_frames.any() else idr.pelvis_residual_moment
+    from takeoff.pipeline import quality as qc
+
+    saturated = qc.saturated_muscles(so.activations if so is not None else None)
+    found = [w for w in (qc.gaps_warning(gaps), qc.calibration_warning(calib_report),
+                         qc.aero_outside_warning(loads, contact_frames, aero_db.ANGLE_NAMES),
+                         qc.saturation_warning(saturated, n)) if w]
+    for w in found:
+        print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
+    warnings += found
     quality = {
         "reprojection_mean_px": float(np.nanmean(tri.reprojection_error)),
         "marker_rmse_mean_m": float(np.nanmean(ik.rmse)),
-        "residual_force_rms_N": float(np.sqrt(np.nanmean(rf ** 2))),
-        "residual_moment_rms_Nm": float(np.sqrt(np.nanmean(rm ** 2))),
+        **qc.residual_figures(idr.pelvis_residual_force, idr.pelvis_residual_moment, contact_frames, rel),
         "max_reserve_Nm": max_reserve(so) if so is not None else float("nan"),
         "so_infeasible_frames": int(len(so.infeasible_frames)) if so is not None else 0,
-        "frames_filled": int(gaps.n_filled_samples),
+        "saturated_muscles": saturated,
+        "points_filled": int(sum(g.length for g in gaps.filled)),   # keypoint-frames filled in gaps
         "gaps_left": len(gaps.unfilled),
         "filter_cutoff_hz": float(cutoff),
         "sync_offsets_frames": {k: float(v) for k, v in sync_report.offsets.items()},
@@ -460,11 +516,23 @@ def process_jump(job: JumpJob) -> dict:
     return row
 
 
+# the files write_jump_outputs writes, as suffixes of the jump's stem (jumps/<athlete>_<jump>)
+JUMP_OUTPUT_SUFFIXES = (".result.npz", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", "_so_activations.sto",
+                        "_model.json", ".mcap")
+
+
+def jump_output_files(jump_dir: Path, key: str) -> list[Path]:
+    """The output files of jump ``key`` that exist in ``jump_dir``."""
+    return [p for p in (jump_dir / f"{key}{s}" for s in JUMP_OUTPUT_SUFFIXES) if p.exists()]
+
+
 def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
-    """The jump's files: result .npz, MCAP log, tidy CSV, and each stage in OpenSim formats (.trc, _ik.mot,
-    _id.sto, _grf.mot, _so_activations.sto)."""
+    """The jump's files: result .npz, MCAP log, tidy CSV, each stage in OpenSim formats (.trc, _ik.mot,
+    _id.sto, _grf.mot, _so_activations.sto) and the athlete's scaled model (_model.json, with which
+    ``takeoff id`` and ``takeoff so`` read those files)."""
     from takeoff.dynamics import write_grf_mot
     from takeoff.kinematics import write_model_motion
+    from takeoff.model.model import save_model
     from takeoff.opensim_files import write_storage, write_trc
     from takeoff.outputs import save_result
     from takeoff.outputs.mcap_log import write_mcap
@@ -473,14 +541,22 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
     save_result(result, stem.with_name(stem.name + ".result.npz"))
     write_jump_csv(result, stem.with_suffix(".csv"))
     write_trc(stem.with_suffix(".trc"), result.time, result.keypoint_names, result.points_3d)
-    write_model_motion(stem.with_name(stem.name + "_ik.mot"), result.time, result.coordinates.values, model)
+    # the table frame is inclined: OpenSim's tools need this gravity (its default is (0, -9.80665, 0))
+    from takeoff.dynamics import TableFrame
+
+    gravity = TableFrame(inclination=np.radians(result.settings.get("table_inclination_deg", 0.0))).gravity
+    frame = {"frame": "table (X along the table, Y normal up, Z right)",
+             "gravity": " ".join(f"{g:.6g}" for g in gravity)}
+    write_model_motion(stem.with_name(stem.name + "_ik.mot"), result.time, result.coordinates.values, model,
+                       extra_header=frame)
     # the generalised forces (what static optimisation balances: `takeoff so --id` on this file gives the
     # pipeline's activations); the joint moments proper, as OpenSim's ID reports them, are in the CSV and MCAP
     gf = result.generalized_forces if result.generalized_forces is not None else result.joint_moments
     write_storage(stem.with_name(stem.name + "_id.sto"), result.time, gf.names, gf.values,
-                  title="Inverse Dynamics Generalized Forces")
+                  title="Inverse Dynamics Generalized Forces", extra_header=frame)
     write_grf_mot(stem.with_name(stem.name + "_grf.mot"), result.time, result.grf)
     if result.activations is not None:
         write_storage(stem.with_name(stem.name + "_so_activations.sto"), result.time, result.activations.names,
                       result.activations.values, title="Static Optimization")
+    save_model(model, stem.with_name(stem.name + "_model.json"))
     write_mcap(result, stem.with_suffix(".mcap"), images=images)

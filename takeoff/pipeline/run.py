@@ -3,6 +3,7 @@ the session summary and the run log. One failing jump never stops the others."""
 from __future__ import annotations
 
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -11,12 +12,15 @@ from takeoff.errors import InputError
 from takeoff.fileio import atomic_write_text
 from takeoff.pipeline.cache import to_jsonable
 from takeoff.pipeline.executor import JobOutcome, run_jobs
-from takeoff.pipeline.process import JumpJob, process_jump
+from takeoff.pipeline.process import JumpJob, jump_output_files, process_jump
 from takeoff.pipeline.session import load_session
 
 SUMMARY_COLUMNS = ("athlete", "jump", "status", "frames", "cameras", "reprojection_mean_px", "marker_rmse_mean_m",
                    "takeoff_speed_m_s", "peak_grf_normal_BW", "residual_force_rms_N", "residual_moment_rms_Nm",
                    "max_reserve_Nm")
+
+
+TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp")   # fileio.atomic_path's names
 
 
 def default_out(session_folder: Path) -> Path:
@@ -34,6 +38,7 @@ def run_session(folder: str | Path, out: str | Path | None = None, jobs: int = 1
     if not jumps:
         raise InputError(f"no jumps of athlete {only!r} (athletes: {', '.join(session.athletes)})", session.file)
     out.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(out)
     start = time.perf_counter()
     work = [(j.key, JumpJob(str(folder), j.key, str(out), force, images, quiet)) for j in jumps]
 
@@ -50,13 +55,40 @@ def run_session(folder: str | Path, out: str | Path | None = None, jobs: int = 1
         else:
             row = {"athlete": j.athlete, "name": session.athletes[j.athlete].name, "jump": j.jump,
                    "status": f"failed: {o.stage}", "stage": o.stage, "error": o.error}
+            stale = jump_output_files(out / "jumps", key)
+            for f in stale:   # an earlier run's files would pass for results of inputs that no longer hold
+                f.unlink()
+            if stale:
+                row["error"] += f" (the {len(stale)} output files of an earlier run of this jump were removed)"
             rows.append(row)
             failed_by_athlete.setdefault(j.athlete, []).append(row)
     _athlete_outputs(session, rows, failed_by_athlete, out)
+    session_rows = _merge_with_earlier_rows(session, out, rows) if only is not None else rows
+    _write_session_summary(out, session_rows)
     _log(out, session, outcomes, rows, time.perf_counter() - start)
     if not quiet:
         print(summary_table(rows))
     return {"rows": rows, "out": str(out), "failed": sum(not o.ok for o in outcomes)}
+
+
+def _remove_stale_temporaries(out: Path) -> None:
+    """Delete the temporary files an atomic write leaves when its process is killed (``.<name>.<8 chars>.tmp*``)."""
+    for p in out.rglob(".*.tmp*"):
+        if p.is_file() and TEMPORARY.match(p.name):
+            p.unlink()
+
+
+def _merge_with_earlier_rows(session, out: Path, rows: list[dict]) -> list[dict]:
+    """The session summary after a run of some athletes (``--only``): this run's rows, and the earlier run's
+    rows of the session's other jumps, in the session's jump order."""
+    earlier = []
+    try:
+        earlier = json.loads((out / "session_summary.json").read_text())
+    except (OSError, ValueError):
+        pass
+    by_key = {(r.get("athlete"), r.get("jump")): r for r in earlier if isinstance(r, dict)}
+    by_key.update({(r["athlete"], r["jump"]): r for r in rows})
+    return [by_key[(j.athlete, j.jump)] for j in session.jumps if (j.athlete, j.jump) in by_key]
 
 
 def _athlete_outputs(session, rows, failed_by_athlete, out: Path) -> None:
@@ -75,12 +107,20 @@ def _athlete_outputs(session, rows, failed_by_athlete, out: Path) -> None:
         if ok:
             results = [load_result(r["result"]) for r in ok]
             write_athlete_report(results, adir / f"{aid}_report.pdf", failed=failed_by_athlete.get(aid))
+
+
+def _write_session_summary(out: Path, rows: list[dict]) -> None:
+    from takeoff.outputs.report_csv import write_summary_csv
+
     write_summary_csv([{k: v for k, v in r.items() if k not in ("stage_seconds", "result")} for r in rows],
                       out / "session_summary.csv")
+    atomic_write_text(out / "session_summary.json", json.dumps(to_jsonable(rows), indent=1))
 
 
 def _log(out: Path, session, outcomes, rows, seconds: float) -> None:
-    lines = [f"takeoff run of session {session.name!r} ({session.folder})", f"total {seconds:.1f} s", ""]
+    """Append this run's section to ``run.log`` (earlier runs' sections stay above it)."""
+    stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+    lines = [f"takeoff run of session {session.name!r} ({session.folder}), {stamp}", f"total {seconds:.1f} s", ""]
     for o, r in zip(outcomes, rows):
         lines.append(f"== {o.key}: {'ok' if o.ok else 'FAILED in stage ' + str(o.stage)} ({o.seconds:.1f} s)")
         if o.ok:
@@ -88,8 +128,11 @@ def _log(out: Path, session, outcomes, rows, seconds: float) -> None:
         else:
             lines.append(f"error: {o.error}")
             lines.append(o.detail or "")
-    atomic_write_text(out / "run.log", "\n".join(lines) + "\n")
-    atomic_write_text(out / "session_summary.json", json.dumps(to_jsonable(rows), indent=1))
+    try:
+        before = (out / "run.log").read_text()
+    except OSError:
+        before = ""
+    atomic_write_text(out / "run.log", before + ("\n" if before else "") + "\n".join(lines) + "\n")
 
 
 def summary_table(rows: list[dict]) -> str:

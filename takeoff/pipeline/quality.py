@@ -1,0 +1,85 @@
+"""A jump's quality figures beyond the per-stage errors, and the warnings they raise: what the report's cover,
+the summary CSV and the run log tell a user before they trust a curve."""
+from __future__ import annotations
+
+import numpy as np
+
+LOO_WARN_M = 0.05            # a control point reconstructed this far off when left out of the calibration
+SATURATED_ACTIVATION = 0.99  # an activation at least this high counts as full
+LISTED = 6                   # names listed in a warning before "and N more"
+
+
+def residual_figures(force: np.ndarray, moment: np.ndarray, contact: np.ndarray, release: int | None) -> dict:
+    """Pelvis residual RMS (all three axes pooled, N and N·m) over the contact frames, and over the flight after
+    release: the table contact is where the GRF estimate makes them small; in the flight nothing can, so there
+    they measure how far the kinematics are from dynamically consistent. force, moment (n, 3); contact (n,) bool."""
+    n = force.shape[0]
+    flight = np.zeros(n, bool)
+    if release is not None:
+        flight[release + 1:] = True
+    flight &= ~contact
+
+    def rms(x, mask):
+        return float(np.sqrt(np.nanmean(x[mask] ** 2))) if mask.any() else float("nan")
+
+    on = contact if contact.any() else np.ones(n, bool)
+    return {"residual_force_rms_N": rms(force, on), "residual_moment_rms_Nm": rms(moment, on),
+            "residual_force_rms_flight_N": rms(force, flight), "residual_moment_rms_flight_Nm": rms(moment, flight)}
+
+
+def aero_outside_warning(loads, contact: np.ndarray, angle_names: tuple[str, ...]) -> str | None:
+    """A warning when the posture lies outside the aerodynamic database in any contact frame: which angles,
+    by how much (deg), in how many frames. loads: ``aero_db.AeroLoads`` (``outside`` (n,), ``clamp`` (n, 7) rad)."""
+    outside = np.asarray(loads.outside, bool) & contact
+    if not outside.any():
+        return None
+    clamp = np.degrees(np.nan_to_num(np.abs(loads.clamp[outside])))
+    worst = clamp.max(axis=0)
+    angles = ", ".join(f"{name} by up to {w:.0f}°" for name, w in zip(angle_names, worst) if w > 0.5)
+    return (f"aerodynamics: the posture lies outside the database in {int(outside.sum())} of {int(contact.sum())} "
+            f"contact frames ({angles}); there the forces are those of the nearest posture in it")
+
+
+def calibration_warning(report: dict) -> str | None:
+    """A warning naming the control points that a DLT calibration reconstructs worse than ``LOO_WARN_M`` when
+    each is left out: the calibration extrapolates there. report: camera -> its ``to_dict()``, or {} (imported)."""
+    worst: dict[str, float] = {}
+    for cam in (report or {}).values():
+        for point, err in (cam.get("loo_3d_error_m") or {}).items():
+            if err is not None and np.isfinite(err) and err > LOO_WARN_M:
+                worst[point] = max(worst.get(point, 0.0), float(err))
+    if not worst:
+        return None
+    ranked = sorted(worst.items(), key=lambda kv: -kv[1])
+    listed = ", ".join(f"{p} {100 * e:.0f} cm" for p, e in ranked[:LISTED]) + (
+        f" and {len(ranked) - LISTED} more" if len(ranked) > LISTED else "")
+    return (f"calibration: control points reconstructed more than {100 * LOO_WARN_M:.0f} cm off when left out "
+            f"({listed}): 3D points near them are less accurate; add control points around them")
+
+
+def saturated_muscles(activations) -> dict[str, int]:
+    """Muscle -> number of frames at full activation (>= ``SATURATED_ACTIVATION``), for those that reach it."""
+    if activations is None:
+        return {}
+    full = np.nan_to_num(activations.values) >= SATURATED_ACTIVATION
+    return {n: int(k) for n, k in zip(activations.names, full.sum(axis=0)) if k > 0}
+
+
+def saturation_warning(saturated: dict[str, int], n_frames: int) -> str | None:
+    if not saturated:
+        return None
+    ranked = sorted(saturated.items(), key=lambda kv: -kv[1])
+    listed = ", ".join(f"{n} {k}" for n, k in ranked[:LISTED]) + (f" and {len(ranked) - LISTED} more"
+                                                                   if len(ranked) > LISTED else "")
+    return (f"static optimisation: {len(ranked)} muscles reach full activation (frames of {n_frames}: {listed}); "
+            "there the model's strength limits the solution, and their activations and torques are lower bounds")
+
+
+def gaps_warning(gaps) -> str | None:
+    """A warning listing the keypoint gaps longer than the fill limit (left NaN). gaps: ``GapFillResult``."""
+    if not gaps.unfilled:
+        return None
+    names = sorted({str(g.name if g.name is not None else g.point) for g in gaps.unfilled})
+    listed = ", ".join(names[:LISTED]) + (f" and {len(names) - LISTED} more" if len(names) > LISTED else "")
+    return (f"keypoints: {len(gaps.unfilled)} gap(s) too long to fill ({int(sum(g.length for g in gaps.unfilled))} "
+            f"frames in all; {listed}): the model fit does without those points there")
