@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import time
 
 import numpy as np
 import pandas as pd
@@ -107,6 +109,9 @@ def test_a_rerun_of_one_athlete_keeps_the_others_and_drops_stale_files(small_ses
     assert (jumps / "B02_J1.mcap").is_file() and (jumps / "B02_J1_ik.mot").is_file()
     killed = jumps / ".A01_J1.result.npz.6zy2xl5b.tmp.npz"
     killed.write_bytes(b"partial")
+    os.utime(killed, (time.time() - 7200, time.time() - 7200))      # two hours old: no running write's
+    running = jumps / ".A01_J1.csv.k3j9x0qa.tmp.csv"                   # a concurrent run's, just begun
+    running.write_bytes(b"partial")
     bad = small_session / "keypoints" / "B02_J1" / "cam2.csv"
     text = bad.read_text()
     bad.write_text(text.replace("frame,keypoint", "frame,kp"))
@@ -117,7 +122,7 @@ def test_a_rerun_of_one_athlete_keeps_the_others_and_drops_stale_files(small_ses
     assert again["rows"][0]["status"].startswith("failed: keypoints")
     assert "output files of an earlier run" in again["rows"][0]["error"]
     assert not any(jumps.glob("B02_J1*")) and (jumps / "A01_J1.mcap").is_file()
-    assert not killed.exists()
+    assert not killed.exists() and running.exists()
     rows = json.loads((out / "session_summary.json").read_text())
     assert [(r["athlete"], r["status"][:6]) for r in rows] == [("A01", "ok"), ("B02", "failed")]
     summary = pd.read_csv(out / "session_summary.csv")

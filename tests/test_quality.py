@@ -60,7 +60,8 @@ def test_saturated_muscles_and_their_warning():
 def test_gaps_warning_names_the_points_left_unfilled():
     gaps = GapFillResult(data=np.zeros((3, 2, 3)), filled=[], unfilled=[Gap(0, 2, 20, "left_knee"), Gap(1, 5, 18)])
     w = qc.gaps_warning(gaps)
-    assert w.startswith("keypoints: 2 gap(s) too long to fill (31 frames in all; 1, left_knee)")
+    assert w.startswith("keypoints: 2 gap(s) left unfilled, too long or at the clip's ends (31 keypoint-frames "
+                        "in all; 1, left_knee)")
     assert qc.gaps_warning(GapFillResult(data=np.zeros((3, 2, 3)))) is None
 
 

@@ -220,29 +220,39 @@ def test_a_corrupt_video_is_an_error_naming_it(tmp_path):   # B2
     assert err.value.path == bad
 
 
-@pytest.mark.parametrize("fps_cam2, session_fps", [(60.0, "120.0"), (120.0, "60.0")])
-def test_a_video_at_another_frame_rate_than_the_session_is_an_error(tmp_path, fps_cam2, session_fps):   # B1
-    _session(tmp_path, _edit("fps = 120.0", f"fps = {session_fps}"), videos=True)
-    _video(tmp_path / "videos" / "A01_J1_cam2.mp4", fps=fps_cam2)
+def test_videos_at_different_frame_rates_are_an_error_naming_the_odd_one(tmp_path):   # B1
+    _session(tmp_path, videos=True)
+    _video(tmp_path / "videos" / "A01_J1_cam2.mp4", fps=60.0)
     s = load_session(tmp_path)
-    with pytest.raises(InputError, match=r"runs at (60|120) fps but session.toml says \[cameras\] fps = "
-                                         f"{float(session_fps):g}") as err:
+    with pytest.raises(InputError, match=r"run at different frame rates \(cam1: 120 fps, cam2: 60 fps\)") as err:
         check_jump_inputs(s, s.jumps[0])
-    assert err.value.path.parent == tmp_path / "videos"
+    assert err.value.path == tmp_path / "videos" / "A01_J1_cam2.mp4"
+
+
+def test_videos_at_another_rate_than_the_session_are_a_warning(tmp_path):   # B1, high-speed cameras
+    """A high-speed camera's file stores its playback rate: session.toml's fps is what the analysis uses."""
+    _session(tmp_path, _edit("fps = 120.0", "fps = 240.0"), videos=True)
+    s = load_session(tmp_path)
+    warnings = check_jump_inputs(s, s.jumps[0])
+    assert len(warnings) == 1 and "say 120 fps, session.toml [cameras] fps = 240: the analysis uses 240" in warnings[0]
     # 0.5 % off (119.4 fps against 120) is within the tolerance
     _session(tmp_path, videos=True)
     _video(tmp_path / "videos" / "A01_J1_cam2.mp4", fps=119.4)
     s = load_session(tmp_path)
-    check_jump_inputs(s, s.jumps[0])
+    assert check_jump_inputs(s, s.jumps[0]) == []
 
 
-def test_keypoints_with_another_frame_count_than_their_video_is_an_error(tmp_path):   # B11
+def test_keypoints_with_another_frame_count_than_their_video_is_an_error(tmp_path, capsys):   # B11
     _session(tmp_path, videos=True)
-    _keypoints(tmp_path / "keypoints" / "A01_J1" / "cam1.csv", n=5)
+    _keypoints(tmp_path / "keypoints" / "A01_J1" / "cam1.csv", n=4)
     s = load_session(tmp_path)
-    with pytest.raises(InputError, match="keypoints have 5 frames but the video A01_J1_cam1.mp4 has 8") as err:
+    with pytest.raises(InputError, match="keypoints have 4 frames but the video A01_J1_cam1.mp4 has 8") as err:
         stage_keypoints(s, s.jumps[0], StageCache(None))
     assert err.value.path == tmp_path / "keypoints" / "A01_J1" / "cam1.csv"
+    # a container may count a few frames that do not decode: keypoints up to 3 frames short are a warning
+    _keypoints(tmp_path / "keypoints" / "A01_J1" / "cam1.csv", n=6)
+    stage_keypoints(load_session(tmp_path), s.jumps[0], StageCache(None))
+    assert "6 frames of keypoints, the video A01_J1_cam1.mp4 counts 8" in capsys.readouterr().err
 
 
 def test_import_backend_without_keypoints_names_the_expected_path(tmp_path):   # D

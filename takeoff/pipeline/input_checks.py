@@ -1,8 +1,9 @@
 """Checks of a jump's videos and keypoints that ``takeoff process`` makes before the heavy stages.
 
 Each video is opened once (:func:`video_info` remembers its header until the file changes): it must decode,
-run at session.toml's ``[cameras] fps`` (within 1 %), hold as many frames as its precomputed keypoints and
-contain the jump's ``release_frame``. Keypoints that are missing in every frame of a camera give warnings.
+share one frame rate with the other cameras' videos (a rate other than session.toml's ``[cameras] fps`` is a
+warning), hold as many frames as its precomputed keypoints (a few more: a warning) and contain the jump's
+``release_frame``. Keypoints that are missing in every frame of a camera give warnings.
 """
 from __future__ import annotations
 
@@ -56,16 +57,48 @@ def expected_keypoints(session, jump, camera: str) -> str:
     return f"{folder}/{camera}.csv or {folder}/{camera}_json/"
 
 
-def check_videos(session, jump) -> dict[str, int]:
-    """Open every video of the jump once: decodable, at [cameras] fps. Returns camera -> frame count."""
-    counts = {}
+def check_videos(session, jump) -> tuple[dict[str, int], list[str]]:
+    """Open every video of the jump once: it must decode, and the cameras' videos must share one frame rate.
+    A rate that differs from [cameras] fps is a warning, not an error: high-speed cameras store the playback
+    rate (e.g. 30 fps for 240 fps of capture), and session.toml's fps is what the analysis uses. Returns
+    (camera -> frame count, warnings)."""
+    counts, rates = {}, {}
     for cam, path in jump.videos.items():
         if not path.exists():
             raise InputError(f"video of camera {cam} for jump {jump.key} not found", path)
         info = video_info(path)
-        check_fps(session, cam, info.fps, path)
-        counts[cam] = info.n_frames
-    return counts
+        counts[cam], rates[cam] = info.n_frames, info.fps
+    if not rates:
+        return counts, []
+    common = max(set(rates.values()), key=lambda r: sum(abs(v - r) <= FPS_TOLERANCE * r for v in rates.values()))
+    odd = [c for c, r in rates.items() if abs(r - common) > FPS_TOLERANCE * common]
+    if odd:
+        listing = ", ".join(f"{c}: {r:g} fps" for c, r in rates.items())
+        raise InputError(f"the videos of jump {jump.key} run at different frame rates ({listing}): the cameras "
+                         "cannot be synchronised by frames; re-export them at one rate", jump.videos[odd[0]])
+    expected = session.cameras.fps
+    if abs(common - expected) > FPS_TOLERANCE * expected:
+        return counts, [f"the videos of jump {jump.key} say {common:g} fps, {session.file.name} [cameras] fps = "
+                        f"{expected:g}: the analysis uses {expected:g} (right for high-speed cameras that store "
+                        f"the playback rate); if {common:g} fps is the capture rate, fix [cameras] fps"]
+    return counts, []
+
+
+FRAME_COUNT_SLACK = 3   # frames a video's container may count beyond what decodes (keypoints stop at the real end)
+
+
+def check_keypoint_frames(series, video: Path) -> str | None:
+    """InputError naming both files when precomputed keypoints and their video disagree on the frame count by
+    more than the container's slack (keypoints up to ``FRAME_COUNT_SLACK`` frames short: a warning)."""
+    from takeoff.pose.importers import check_frame_count
+
+    n_video = video_info(video).n_frames
+    short = n_video - series.n_frames
+    if 0 < short <= FRAME_COUNT_SLACK:
+        return (f"{series.source}: {series.n_frames} frames of keypoints, the video {Path(video).name} counts "
+                f"{n_video} (containers may count frames that do not decode)")
+    check_frame_count(series, n_video, video)
+    return None
 
 
 def missing_keypoint_warnings(series: dict) -> list[str]:
@@ -78,5 +111,5 @@ def missing_keypoint_warnings(series: dict) -> list[str]:
         if never and data.shape[0]:
             source = s.source if s.source is not None else f"camera {cam}"
             out.append(f"camera {cam}: {len(never)} of {len(s.names)} keypoints are missing in every frame of "
-                       f"{source} ({', '.join(never)}); they cannot be triangulated")
+                       f"{source} ({', '.join(never)}); that camera adds nothing to their triangulation")
     return out

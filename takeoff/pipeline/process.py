@@ -79,8 +79,8 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict
     Precomputed keypoints are read first, and checked against their video's frame count and the release frame
     before any pose estimation runs. Keypoints missing in every frame of a camera are warned about on stderr."""
     from takeoff.keypoints import load_keypoints
-    from takeoff.pipeline.input_checks import check_fps, check_release_frame, missing_keypoint_warnings, video_info
-    from takeoff.pose.importers import check_frame_count
+    from takeoff.pipeline.input_checks import (check_fps, check_keypoint_frames, check_release_frame,
+                                               missing_keypoint_warnings)
 
     series = {}
     skeleton = session.processing.skeleton
@@ -92,7 +92,9 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict
             s = next(iter(got.values()))
             series[cam] = replace(s, camera=cam, fps=s.fps or session.cameras.fps)
             if cam in jump.videos:
-                check_frame_count(series[cam], video_info(jump.videos[cam]).n_frames, jump.videos[cam])
+                short = check_keypoint_frames(series[cam], jump.videos[cam])
+                if short:
+                    print(f"[{jump.key}] warning: {short}", file=sys.stderr, flush=True)
     check_release_frame(session, jump, {c: s.n_frames for c, s in series.items()})
     for cam in session.cameras.names:
         if cam not in series:
@@ -346,7 +348,9 @@ def process_jump(job: JumpJob) -> dict:
     p = session.processing
     spec = session.athletes[jump.athlete]
 
-    log.run("inputs", check_jump_inputs, session, jump)
+    input_warnings = log.run("inputs", check_jump_inputs, session, jump)
+    for w in input_warnings:
+        print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
     series = log.run("keypoints", stage_keypoints, session, jump, cache)
     cameras, calib_report = log.run("calibration", stage_cameras, session, cache)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
@@ -360,7 +364,7 @@ def process_jump(job: JumpJob) -> dict:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
     from takeoff.pipeline.input_checks import missing_keypoint_warnings
 
-    warnings = missing_keypoint_warnings(series) + warnings   # stage_keypoints has printed these
+    warnings = input_warnings + missing_keypoint_warnings(series) + warnings   # these have been printed
     names = next(iter(synced.values())).names
     fps = session.cameras.fps
     tri = log.run("triangulation", lambda: cache.run(
@@ -389,6 +393,10 @@ def process_jump(job: JumpJob) -> dict:
     h = session.hill
     table = TableFrame(inclination=h.table_inclination_rad, edge_x=0.0)
     given = None if jump.release_frame is None else jump.release_frame - first   # clip frames -> analysed frames
+    if given is not None and not 0 <= given < n:
+        raise StageError("sync", f"{session.file}: jump {jump.key}: release_frame = {jump.release_frame} lies "
+                                 f"outside the frames every camera covers after synchronisation ({first} to "
+                                 f"{last - 1}); give a frame in that range")
 
     def cutoff_for(q_per_frame):   # Winter's analysis on the per-frame IK (the smoothed IK would pick ~2x higher)
         if p.filter_cutoff_hz is not None:
@@ -549,8 +557,9 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
              "gravity": " ".join(f"{g:.6g}" for g in gravity)}
     write_model_motion(stem.with_name(stem.name + "_ik.mot"), result.time, result.coordinates.values, model,
                        extra_header=frame)
-    # the generalised forces (what static optimisation balances: `takeoff so --id` on this file gives the
-    # pipeline's activations); the joint moments proper, as OpenSim's ID reports them, are in the CSV and MCAP
+    # the generalised forces (what static optimisation balances: `takeoff so --id` on this file with the
+    # pipeline's SO_SETTINGS and --filter-hz 0 gives its activations); the joint moments proper, as OpenSim's ID
+    # reports them, are in the CSV and MCAP
     gf = result.generalized_forces if result.generalized_forces is not None else result.joint_moments
     write_storage(stem.with_name(stem.name + "_id.sto"), result.time, gf.names, gf.values,
                   title="Inverse Dynamics Generalized Forces", extra_header=frame)

@@ -76,10 +76,12 @@ def saturation_warning(saturated: dict[str, int], n_frames: int) -> str | None:
 
 
 def gaps_warning(gaps) -> str | None:
-    """A warning listing the keypoint gaps longer than the fill limit (left NaN). gaps: ``GapFillResult``."""
+    """A warning listing the keypoint gaps left NaN (longer than the fill limit, or at the clip's ends).
+    gaps: ``GapFillResult``."""
     if not gaps.unfilled:
         return None
     names = sorted({str(g.name if g.name is not None else g.point) for g in gaps.unfilled})
     listed = ", ".join(names[:LISTED]) + (f" and {len(names) - LISTED} more" if len(names) > LISTED else "")
-    return (f"keypoints: {len(gaps.unfilled)} gap(s) too long to fill ({int(sum(g.length for g in gaps.unfilled))} "
-            f"frames in all; {listed}): the model fit does without those points there")
+    return (f"keypoints: {len(gaps.unfilled)} gap(s) left unfilled, too long or at the clip's ends "
+            f"({int(sum(g.length for g in gaps.unfilled))} keypoint-frames in all; {listed}): the model fit does "
+            "without those points there")

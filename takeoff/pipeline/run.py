@@ -21,6 +21,7 @@ SUMMARY_COLUMNS = ("athlete", "jump", "status", "frames", "cameras", "reprojecti
 
 
 TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.tmp")   # fileio.atomic_path's names
+STALE_TEMPORARY_S = 3600.0   # a temporary file this old belongs to no running write
 
 
 def default_out(session_folder: Path) -> Path:
@@ -71,11 +72,16 @@ def run_session(folder: str | Path, out: str | Path | None = None, jobs: int = 1
     return {"rows": rows, "out": str(out), "failed": sum(not o.ok for o in outcomes)}
 
 
-def _remove_stale_temporaries(out: Path) -> None:
-    """Delete the temporary files an atomic write leaves when its process is killed (``.<name>.<8 chars>.tmp*``)."""
+def _remove_stale_temporaries(out: Path, older_than_s: float = STALE_TEMPORARY_S) -> None:
+    """Delete the temporary files an atomic write leaves when its process is killed (``.<name>.<8 chars>.tmp*``),
+    once they are ``older_than_s`` old: a run writing into the same folder at the same time keeps its own."""
+    now = time.time()
     for p in out.rglob(".*.tmp*"):
-        if p.is_file() and TEMPORARY.match(p.name):
-            p.unlink()
+        try:
+            if p.is_file() and TEMPORARY.match(p.name) and now - p.stat().st_mtime > older_than_s:
+                p.unlink()
+        except FileNotFoundError:   # renamed or removed by its writer meanwhile
+            pass
 
 
 def _merge_with_earlier_rows(session, out: Path, rows: list[dict]) -> list[dict]:

@@ -430,9 +430,10 @@ def _jumps_by_rule(folder: Path, file: Path, rule: str, cameras, athletes) -> li
     return jumps
 
 
-def check_jump_inputs(session: Session, jump: JumpSpec) -> None:
+def check_jump_inputs(session: Session, jump: JumpSpec) -> list[str]:
     """Raise InputError (naming the file and the fix) if a jump lacks a camera's video or keypoints, or a video
-    cannot be read, runs at another frame rate than [cameras] fps or ends before the release_frame."""
+    cannot be read, runs at another frame rate than the other cameras' or ends before the release_frame.
+    Returns the warnings (a video frame rate other than [cameras] fps)."""
     from takeoff.pipeline.input_checks import check_release_frame, check_videos, expected_keypoints
 
     for cam in session.cameras.names:
@@ -451,4 +452,6 @@ def check_jump_inputs(session: Session, jump: JumpSpec) -> None:
     if extra:
         raise InputError(f"jump {jump.key} has videos of cameras {extra} that [cameras] names lacks; add them "
                          "to [cameras] names and to the calibration", session.file)
-    check_release_frame(session, jump, check_videos(session, jump))
+    counts, warnings = check_videos(session, jump)
+    check_release_frame(session, jump, counts)
+    return warnings
