@@ -82,7 +82,6 @@ class IKProblem:
     unused_names: tuple[str, ...]
     skeleton: str | None = None
     name_hints: dict[str, str] = field(default_factory=dict)   # unused name -> model point equal but for case
-    observable: np.ndarray | None = None    # (nq,) bool: coordinates moving some marker / site of the model
 
 
 def _model_point_table(model, names, skeleton: str | None) -> tuple[dict[str, tuple[str, np.ndarray]], str | None]:
@@ -231,7 +230,7 @@ def ik_problem(model, names, bounds: bool = True, skeleton: str | None = None) -
                            else np.zeros(nq), dtype=float)
     q_default = np.clip(q_default, lower, upper)
     return IKProblem(pm, coords, points, np.asarray(cols), lower, upper, free, q_default, unused, skeleton,
-                     _case_hints(unused, table, names), _observable(model, table))
+                     _case_hints(unused, table, names))
 
 
 def _observable(model, table) -> np.ndarray | None:
@@ -254,7 +253,7 @@ def _case_hints(unused, table, names) -> dict[str, str]:
     return {n: by_lower[n.lower()] for n in unused if n.lower() in by_lower and by_lower[n.lower()] not in taken}
 
 
-def unobserved_coordinates(solver: IKSolver, prob: IKProblem, present: np.ndarray
+def unobserved_coordinates(solver: IKSolver, prob: IKProblem, present: np.ndarray, model
                            ) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Free coordinates that move none of the points present in some frame (``present`` (n, k) bool): no
     measurement constrains them (their column of the stacked point Jacobian is zero), so IK leaves them at
@@ -263,9 +262,12 @@ def unobserved_coordinates(solver: IKSolver, prob: IKProblem, present: np.ndarra
     if mask.shape[1] != len(prob.coordinate_names):
         return (), ()
     seen = mask[present.any(axis=0)].any(axis=0)
-    model_sees = np.ones_like(seen) if prob.observable is None else prob.observable
     names = prob.coordinate_names
     unseen = tuple(c for c, f, s in zip(names, prob.free, seen) if f and not s)
+    if not unseen:      # the model's own points are walked only when needed (the smoothing's problems never)
+        return (), ()
+    model_sees = _observable(model, _model_point_table(model, (), prob.skeleton)[0])
+    model_sees = np.ones_like(seen) if model_sees is None else model_sees
     return unseen, tuple(c for c, f, s, m in zip(names, prob.free, seen, model_sees) if f and not s and not m)
 
 
@@ -341,7 +343,7 @@ def inverse_kinematics(model, points: np.ndarray, names, weights: np.ndarray | N
         notes.append(f"{int((~solved).sum())} frames have fewer than {min_points} points present and were "
                      "not solved (NaN)")
     return IKResult(prob.coordinate_names, prob.points.names, Q, err, rmse, mx, iters, solved, at_b, seconds,
-                    prob.unused_names, notes, conv, *unobserved_coordinates(solver, prob, present),
+                    prob.unused_names, notes, conv, *unobserved_coordinates(solver, prob, present, model),
                     name_hints=prob.name_hints)
 
 

@@ -9,6 +9,12 @@ SATURATED_ACTIVATION = 0.99  # an activation at least this high counts as full
 LISTED = 6                   # names listed in a warning before "and N more"
 
 
+def _listed(items: list[str]) -> str:
+    """The first ``LISTED`` items, comma-separated, then "and N more"."""
+    more = f" and {len(items) - LISTED} more" if len(items) > LISTED else ""
+    return ", ".join(items[:LISTED]) + more
+
+
 def residual_figures(force: np.ndarray, moment: np.ndarray, contact: np.ndarray, release: int | None) -> dict:
     """Pelvis residual RMS (all three axes pooled, N and N·m) over the contact frames, and over the flight after
     release: the table contact is where the GRF estimate makes them small; in the flight nothing can, so there
@@ -51,8 +57,7 @@ def calibration_warning(report: dict) -> str | None:
     if not worst:
         return None
     ranked = sorted(worst.items(), key=lambda kv: -kv[1])
-    listed = ", ".join(f"{p} {100 * e:.0f} cm" for p, e in ranked[:LISTED]) + (
-        f" and {len(ranked) - LISTED} more" if len(ranked) > LISTED else "")
+    listed = _listed([f"{p} {100 * e:.0f} cm" for p, e in ranked])
     return (f"calibration: control points reconstructed more than {100 * LOO_WARN_M:.0f} cm off when left out "
             f"({listed}): 3D points near them are less accurate; add control points around them")
 
@@ -69,8 +74,7 @@ def saturation_warning(saturated: dict[str, int], n_frames: int) -> str | None:
     if not saturated:
         return None
     ranked = sorted(saturated.items(), key=lambda kv: -kv[1])
-    listed = ", ".join(f"{n} {k}" for n, k in ranked[:LISTED]) + (f" and {len(ranked) - LISTED} more"
-                                                                   if len(ranked) > LISTED else "")
+    listed = _listed([f"{n} {k}" for n, k in ranked])
     return (f"static optimisation: {len(ranked)} muscles reach full activation (frames of {n_frames}: {listed}); "
             "there the model's strength limits the solution, and their activations and torques are lower bounds")
 
@@ -81,7 +85,7 @@ def gaps_warning(gaps) -> str | None:
     if not gaps.unfilled:
         return None
     names = sorted({str(g.name if g.name is not None else g.point) for g in gaps.unfilled})
-    listed = ", ".join(names[:LISTED]) + (f" and {len(names) - LISTED} more" if len(names) > LISTED else "")
+    listed = _listed(names)
     return (f"keypoints: {len(gaps.unfilled)} gap(s) left unfilled, too long or at the clip's ends "
             f"({int(sum(g.length for g in gaps.unfilled))} keypoint-frames in all; {listed}): the model fit does "
             "without those points there")

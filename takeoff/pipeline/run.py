@@ -108,18 +108,21 @@ def _athlete_outputs(session, rows, failed_by_athlete, out: Path) -> None:
         if not mine:
             continue
         ok = [r for r in mine if r.get("status") == "ok"]
-        clean = [{k: v for k, v in r.items() if k not in ("stage_seconds", "result")} for r in mine]
-        write_summary_csv(clean, adir / f"{aid}_summary.csv")
+        write_summary_csv(_table_rows(mine), adir / f"{aid}_summary.csv")
         if ok:
             results = [load_result(r["result"]) for r in ok]
             write_athlete_report(results, adir / f"{aid}_report.pdf", failed=failed_by_athlete.get(aid))
 
 
+def _table_rows(rows: list[dict]) -> list[dict]:
+    """Summary rows without the fields that are not table columns (stage timings, the result's path)."""
+    return [{k: v for k, v in r.items() if k not in ("stage_seconds", "result")} for r in rows]
+
+
 def _write_session_summary(out: Path, rows: list[dict]) -> None:
     from takeoff.outputs.report_csv import write_summary_csv
 
-    write_summary_csv([{k: v for k, v in r.items() if k not in ("stage_seconds", "result")} for r in rows],
-                      out / "session_summary.csv")
+    write_summary_csv(_table_rows(rows), out / "session_summary.csv")
     atomic_write_text(out / "session_summary.json", json.dumps(to_jsonable(rows), indent=1))
 
 
