@@ -73,6 +73,9 @@ def test_outputs_of_a_run(validation):
     assert (out / "session_summary.csv").is_file() and (out / "run.log").is_file()
     rows = json.loads((out / "session_summary.json").read_text())
     assert rows[0]["status"] == "ok"
+    # cam2's frame f shows the instant (f + 0.37) / fps (RenderSetup.offsets_frames): read 0.37 frames earlier
+    ref, cam2 = rows[0]["sync_offsets_frames"].split()
+    assert ref == "cam1:+0.00" and cam2.startswith("cam2:") and float(cam2[5:]) == pytest.approx(-0.37, abs=0.05)
 
 
 @pytest.fixture(scope="module")

@@ -86,3 +86,25 @@ def test_timeseries_frame_is_the_video_frame_and_reserves_carry_their_units():
     df = jump_timeseries(r)
     assert list(df["frame"][:3]) == [3, 4, 5]
     assert "reserve_pelvis_tx_N" in df and "reserve_knee_angle_r_Nm" in df and "reserve_pelvis_tx_Nm" not in df
+
+
+def test_sync_text_and_warning_for_offsets_the_3d_refinement_moved_far_or_left_at_its_search_edge():
+    offsets = {"cam1": 0.0, "cam2": -0.38, "cam3": 2.9, "cam4": -6.2}
+    assert qc.sync_text(offsets, "cam1") == "cam2 -0.38, cam3 +2.90, cam4 -6.20 frames against cam1"
+    first = {"cam1": 0.0, "cam2": -0.2, "cam3": 0.4, "cam4": -1.2}
+    w = qc.sync_warning(offsets, first, search_frames=5.0)
+    assert w.startswith("sync: cam4 -6.20 frames at the edge of the 3D search (5 frames either side")
+    assert "disagree for cam3 +0.40 -> +2.90 frames" in w and "cam2" not in w
+    assert qc.sync_warning(offsets, {**offsets, "cam3": 2.1}, search_frames=5.0) is None     # within a frame
+    assert qc.sync_warning(offsets, None, search_frames=5.0) is None                         # fixed, not refined
+
+
+def test_summary_and_cover_give_the_cameras_sync_offsets():
+    from takeoff.outputs.report_pdf import _largest_offset
+
+    r = example_result()
+    r = replace(r, quality={**r.quality, "sync_offsets_frames": {"cam1": 0.0, "cam2": -0.384, "cam3": 0.21}})
+    row = jump_summary(r)
+    assert row["sync_offsets_frames"] == "cam1:+0.00 cam2:-0.38 cam3:+0.21"
+    assert _largest_offset(row["sync_offsets_frames"]) == "cam2 -0.38"
+    assert _largest_offset("") == "–"

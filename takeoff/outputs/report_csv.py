@@ -100,6 +100,9 @@ def jump_summary(r: JumpResult) -> dict:
         row = {
             "athlete": r.athlete.id, "name": r.athlete.name, "jump": r.jump, "frames": r.n_frames,
             "cameras": len(r.cameras),
+            # each camera's time offset against the reference (frames; see takeoff.sync)
+            "sync_offsets_frames": " ".join(f"{c}:{float(o):+.2f}" for c, o in
+                                            (q.get("sync_offsets_frames") or {}).items()),
             "reprojection_mean_px": float(np.nanmean(r.reprojection_error)) if np.isfinite(r.reprojection_error).any()
             else np.nan,
             "marker_rmse_mean_m": float(np.nanmean(r.marker_error)),

@@ -93,6 +93,16 @@ def _fmt(v, digits=2):
     return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
 
 
+def _largest_offset(offsets: str) -> str:
+    """'cam2 -0.38' for the summary's 'cam1:+0.00 cam2:-0.38' (the camera furthest from the reference), '–' if
+    none."""
+    pairs = [item.rsplit(":", 1) for item in str(offsets or "").split() if ":" in item]
+    if not pairs:
+        return "–"
+    cam, off = max(pairs, key=lambda p: abs(float(p[1])))
+    return f"{cam} {float(off):+.2f}"
+
+
 def _notes(fig, notes: list[tuple[str, str]], top: float, bottom: float, width: int = 200, step: float = 0.019):
     """Failed jumps and warnings (text, colour) as wrapped lines from ``top`` down to ``bottom`` (figure
     fractions); what does not fit is counted in a last line that points to the summary CSV."""
@@ -127,26 +137,29 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig.text(0.05, 0.87, f"athlete {a.id} · height {a.height_m:.2f} m · mass {a.mass_kg:.1f} kg · "
                              f"session {results[0].session} · {len(results)} jump(s)", fontsize=11)
         fig.text(0.05, 0.845, textwrap.fill(
-            "Data quality: how far to trust each curve. Reprojection error of the triangulated keypoints, marker "
+            "Data quality: how far to trust each curve. The largest camera time offset found by synchronisation, "
+            "the reprojection error of the triangulated keypoints, marker "
             "RMSE of the model fit, the residual force and moment at the pelvis (RMS of the three axes) on the table "
             "after the GRF estimate and in the flight after release, where no force can absorb them (moments there "
             "are less reliable), the largest reserve torque of static optimisation, the keypoint samples filled in "
             "gaps.", 150), fontsize=9, va="top")
         ax = fig.add_axes((0.05, 0.47, 0.9, 0.28))
-        header = ["jump", "frames", "cameras", "reprojection\nerror (px)", "marker\nRMSE (cm)",
+        header = ["jump", "frames", "cameras", "sync\noffset\n(frames)", "reprojection\nerror (px)",
+                  "marker\nRMSE (cm)",
                   "residual\nforce (N)\ntable / flight", "residual\nmoment (N·m)\ntable / flight",
                   "max\nreserve\n(N·m)", "gap-filled\npoints",
                   "status"]
-        body = [[r["jump"], r["frames"], r["cameras"], _fmt(r["reprojection_mean_px"], 1),
+        body = [[r["jump"], r["frames"], r["cameras"], _largest_offset(r.get("sync_offsets_frames", "")),
+                 _fmt(r["reprojection_mean_px"], 1),
                  _fmt(100 * r["marker_rmse_mean_m"], 2),
                  f"{_fmt(r['residual_force_rms_N'], 1)} / {_fmt(r.get('residual_force_rms_flight_N'), 1)}",
                  f"{_fmt(r['residual_moment_rms_Nm'], 1)} / {_fmt(r.get('residual_moment_rms_flight_Nm'), 1)}",
                  _fmt(r["max_reserve_Nm"], 1), r["points_filled"],
                  r["status"] + (", see warnings" if r.get("warnings") else "")] for r in rows]
         for f in failed or []:
-            body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–",
+            body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
-        _table(ax, header, body, fontsize=9, col_widths=[0.06, 0.06, 0.07, 0.1, 0.08, 0.12, 0.13, 0.08, 0.09, 0.15])
+        _table(ax, header, body, fontsize=9, col_widths=[0.05, 0.05, 0.06, 0.09, 0.09, 0.07, 0.12, 0.12, 0.07, 0.08, 0.14])
         notes = [(f"failed: {f.get('jump')}: {f.get('error', '')}", "#a00") for f in failed or []]
         notes += [(f"{r.jump}: {w}", "#a60") for r in results for w in r.quality.get("warnings") or []]
         _notes(fig, notes, top=0.43, bottom=0.09)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from takeoff.errors import InputError, TakeoffError
+from takeoff.pipeline import quality as qc
 from takeoff.pipeline.cache import StageCache, digest, file_digest
 from takeoff.pipeline.executor import StageError
 from takeoff.pipeline.session import JumpSpec, Session, check_jump_inputs, load_session
@@ -144,6 +145,9 @@ def stage_cameras(session: Session, cache: StageCache):
     return {n: cams[n] for n in c.names}, report
 
 
+SYNC_SEARCH_FRAMES = 5.0   # the 3D refinement searches this far (frames) either side of the 2D method's offset
+
+
 def stage_sync(session: Session, jump: JumpSpec, series: dict, cameras: dict):
     """Offsets by the session's method, refined by 3D consistency unless fixed by hand; resampled series."""
     from dataclasses import replace
@@ -158,8 +162,10 @@ def stage_sync(session: Session, jump: JumpSpec, series: dict, cameras: dict):
         kwargs["offsets"] = p.offsets
     report = synchronise_report(series, p.sync, **kwargs)
     if p.sync != "fixed" and p.extra.get("refine_sync", True):
-        refined = refine_offsets_by_reprojection(series, cameras, report.offsets, report.reference)
-        report = replace(report, offsets=refined, method=f"{report.method}+reprojection")
+        refined = refine_offsets_by_reprojection(series, cameras, report.offsets, report.reference,
+                                                 search_frames=SYNC_SEARCH_FRAMES)
+        quality = {**report.quality, "first_estimate_frames": dict(report.offsets)}
+        report = replace(report, offsets=refined, method=f"{report.method}+reprojection", quality=quality)
     n_out = min(s.n_frames for s in series.values())
     return apply_offsets(series, report.offsets, n_frames=n_out), report
 
@@ -354,6 +360,8 @@ def process_jump(job: JumpJob) -> dict:
     series = log.run("keypoints", stage_keypoints, session, jump, cache)
     cameras, calib_report = log.run("calibration", stage_cameras, session, cache)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
+    print(f"[{jump.key}] sync: {qc.sync_text(sync_report.offsets, sync_report.reference)} "
+          f"({sync_report.method})", file=sys.stderr, flush=True)
     # the synced keypoints, the cameras and the settings: what the check and the triangulation depend on
     views_key = (digest({c: s.data for c, s in synced.items()}), {c: vars(cam) for c, cam in cameras.items()},
                  p.min_confidence, p.max_reprojection_px)
@@ -461,12 +469,12 @@ def process_jump(job: JumpJob) -> dict:
     resid = NamedArray(("force_x", "force_y", "force_z", "moment_x", "moment_y", "moment_z"),
                        np.hstack([idr.pelvis_residual_force, idr.pelvis_residual_moment]), ("N",) * 3 + ("N·m",) * 3)
     contact_frames = est.contact.any(axis=1)
-    from takeoff.pipeline import quality as qc
-
     saturated = qc.saturated_muscles(so.activations if so is not None else None)
     found = [w for w in (qc.gaps_warning(gaps), qc.calibration_warning(calib_report),
                          qc.aero_outside_warning(loads, contact_frames, aero_db.ANGLE_NAMES),
-                         qc.saturation_warning(saturated, n)) if w]
+                         qc.saturation_warning(saturated, n),
+                         qc.sync_warning(sync_report.offsets, sync_report.quality.get("first_estimate_frames"),
+                                         SYNC_SEARCH_FRAMES)) if w]
     for w in found:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
     warnings += found
@@ -482,6 +490,8 @@ def process_jump(job: JumpJob) -> dict:
         "filter_cutoff_hz": float(cutoff),
         "sync_offsets_frames": {k: float(v) for k, v in sync_report.offsets.items()},
         "sync_method": sync_report.method,
+        # the 2D method's offsets before the 3D refinement (absent when the offsets are fixed by hand)
+        "sync_first_estimate_frames": dict(sync_report.quality.get("first_estimate_frames") or {}),
         "grf_iterations": int(est.iterations),
         "com_fit_dof": float(com_info.fit.dof),
         "com_shift_rms_m": float(com_info.shift_rms_m),

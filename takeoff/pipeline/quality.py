@@ -62,6 +62,41 @@ def calibration_warning(report: dict) -> str | None:
             f"({listed}): 3D points near them are less accurate; add control points around them")
 
 
+SYNC_DISAGREE_FRAMES = 1.0   # the 3D refinement moved a camera's offset this far from the 2D method's
+
+
+def sync_text(offsets: dict[str, float], reference: str) -> str:
+    """The cameras' time offsets as one line: 'cam2 -0.38, cam3 +1.20 frames against cam1'."""
+    others = [f"{c} {o:+.2f}" for c, o in offsets.items() if c != reference]
+    return f"{', '.join(others) or 'no other camera'} frames against {reference}"
+
+
+def sync_warning(offsets: dict[str, float], first: dict[str, float] | None, search_frames: float) -> str | None:
+    """A warning for cameras whose offset the 3D refinement (``takeoff.sync.refine_offsets_by_reprojection``)
+    moved more than ``SYNC_DISAGREE_FRAMES`` from the 2D method's estimate ``first`` (the two disagree: one of
+    them locked onto the wrong motion), or left at the edge of its search, ``search_frames`` either side of it
+    (the best offset may lie beyond). offsets, first: camera -> frames; first None when not refined."""
+    if not first:
+        return None
+    edge, moved = [], []
+    for cam, o in offsets.items():
+        d = o - first.get(cam, o)
+        if abs(d) >= search_frames - 0.05:
+            edge.append(f"{cam} {o:+.2f}")
+        elif abs(d) > SYNC_DISAGREE_FRAMES:
+            moved.append(f"{cam} {first[cam]:+.2f} -> {o:+.2f}")
+    parts = []
+    if edge:
+        parts.append(f"{_listed(edge)} frames at the edge of the 3D search ({search_frames:g} frames either side of "
+                     "the 2D estimate), so the true offset may lie beyond it")
+    if moved:
+        parts.append(f"the 2D estimate and the 3D consistency disagree for {_listed(moved)} frames")
+    if not parts:
+        return None
+    return (f"sync: {'; '.join(parts)}; check the cameras' timing (set processing.sync = 'fixed' with the offsets "
+            "if they are known)")
+
+
 def saturated_muscles(activations) -> dict[str, int]:
     """Muscle -> number of frames at full activation (>= ``SATURATED_ACTIVATION``), for those that reach it."""
     if activations is None:
