@@ -159,7 +159,8 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         for f in failed or []:
             body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
-        _table(ax, header, body, fontsize=9, col_widths=[0.05, 0.05, 0.06, 0.09, 0.09, 0.07, 0.12, 0.12, 0.07, 0.08, 0.14])
+        _table(ax, header, body, fontsize=9,
+               col_widths=[0.05, 0.05, 0.06, 0.09, 0.09, 0.07, 0.12, 0.12, 0.07, 0.08, 0.14])
         notes = [(f"failed: {f.get('jump')}: {f.get('error', '')}", "#a00") for f in failed or []]
         notes += [(f"{r.jump}: {w}", "#a60") for r in results for w in r.quality.get("warnings") or []]
         _notes(fig, notes, top=0.43, bottom=0.09)
