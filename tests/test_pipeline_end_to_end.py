@@ -59,7 +59,8 @@ def test_outputs_of_a_run(validation):
 
     out = Path(validation["out"]) / "results"
     jump = out / "jumps"
-    for suffix in (".mcap", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", ".result.npz", "_model.json"):
+    for suffix in (".mcap", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", ".result.npz", "_model.json",
+                   "_model.osim"):
         assert (jump / f"A01_J1{suffix}").is_file(), suffix
     header = (jump / "A01_J1_ik.mot").read_text().split("endheader")[0]
     assert "frame=table" in header and "gravity=1.78712 -9.64244 0" in header   # the demo's 10.5 deg table
@@ -152,14 +153,81 @@ def test_bad_sessions_name_the_file_and_the_fix(small_session, tmp_path):
         load_session(s)
 
 
-def test_a_rerun_uses_the_cache_and_gives_the_same_result(small_session, tmp_path):
-    """Every cached stage must survive a round trip through the cache (a Pinocchio model does not pickle)."""
+def test_a_rerun_uses_the_cache_and_gives_the_same_result(small_session, tmp_path, capsys):
+    """Every cached stage must survive a round trip through the cache (a Pinocchio model does not pickle), and
+    the progress lines say which stages came from it."""
     from takeoff.outputs import load_result
     from takeoff.pipeline.process import JumpJob, process_jump
 
-    first = process_jump(JumpJob(str(small_session), "A01_J1", str(tmp_path), images=False, quiet=True))
-    again = process_jump(JumpJob(str(small_session), "A01_J1", str(tmp_path), images=False, quiet=True))
+    first = process_jump(JumpJob(str(small_session), "A01_J1", str(tmp_path), images=False))
+    assert "(from the cache)" not in capsys.readouterr().err
+    again = process_jump(JumpJob(str(small_session), "A01_J1", str(tmp_path), images=False))
+    err = capsys.readouterr().err
+    for stage in ("keypoints", "calibration", "triangulation", "scaling + inverse kinematics", "static optimisation"):
+        assert re.search(rf"\] {re.escape(stage)} done in [0-9.]+ s \(from the cache\)", err), stage
+    assert not re.search(r"\] GRF \+ inverse dynamics done in [0-9.]+ s \(from the cache\)", err)
     assert again["stage_seconds"]["scaling + inverse kinematics"] < first["stage_seconds"]["scaling + inverse kinematics"]
     a, b = load_result(first["result"]), load_result(again["result"])
     np.testing.assert_allclose(a.coordinates.values, b.coordinates.values)
     np.testing.assert_allclose(a.grf["right"].force, b.grf["right"].force)
+
+
+OSIM_PROBE = """
+import json, sys
+import opensim as osim
+model, mot, rows = osim.Model(sys.argv[1]), osim.TimeSeriesTable(sys.argv[2]), json.loads(sys.argv[3])
+state = model.initSystem()
+cs, labels = model.getCoordinateSet(), list(mot.getColumnLabels())
+out = {"labels": labels, "coordinates": [cs.get(i).getName() for i in range(cs.getSize())],
+       "gravity": [model.getGravity().get(i) for i in range(3)], "bodies": [], "markers": []}
+for k in rows:
+    row = mot.getRowAtIndex(k)
+    for i, name in enumerate(labels):
+        cs.get(name).setValue(state, row[i], False)
+    model.realizePosition(state)
+    bs, ms = model.getBodySet(), model.getMarkerSet()
+    p = lambda v: [v.get(0), v.get(1), v.get(2)]
+    out["bodies"].append({bs.get(i).getName(): p(bs.get(i).getPositionInGround(state)) for i in range(bs.getSize())})
+    out["markers"].append({ms.get(i).getName(): p(ms.get(i).getLocationInGround(state)) for i in range(ms.getSize())})
+print("PROBE " + json.dumps(out))
+"""
+
+
+def test_the_osim_model_places_every_body_from_the_ik_mot_and_carries_the_trc_keypoints(validation):
+    """OpenSim (in its own process: it cannot share one with casadi) reads the jump's _model.osim and _ik.mot:
+    setting each coordinate from the file alone (no assembly) puts every body where takeoff's skeleton has it,
+    gravity is the inclined table's, and the .trc's keypoints sit on their markers within the fit's error."""
+    import importlib.util
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import pinocchio as pin
+
+    from takeoff.kinematics.motion import read_motion
+    from takeoff.model import load_model
+    from takeoff.opensim_files import read_trc
+
+    if importlib.util.find_spec("opensim") is None:
+        pytest.skip("opensim is not installed")
+    jump = Path(validation["out"]) / "results" / "jumps"
+    model = load_model(jump / "A01_J1_model.json")
+    t, q = read_motion(jump / "A01_J1_ik.mot", model)
+    rows = [0, len(t) // 2, len(t) - 1]
+    run = subprocess.run([sys.executable, "-c", OSIM_PROBE, str(jump / "A01_J1_model.osim"),
+                          str(jump / "A01_J1_ik.mot"), json.dumps(rows)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    got = json.loads(next(x for x in run.stdout.splitlines() if x.startswith("PROBE "))[6:])
+    assert sorted(got["labels"]) == sorted(got["coordinates"])           # the .mot sets every coordinate
+    assert got["gravity"] == pytest.approx([1.78712, -9.64244, 0.0], abs=1e-5)
+    trc = read_trc(jump / "A01_J1.trc")
+    data = model.create_data()
+    marker_err = []
+    for k, bodies, markers in zip(rows, got["bodies"], got["markers"]):
+        pin.framesForwardKinematics(model.pin_model, data, q[k])
+        for b in model.body_names:
+            assert np.allclose(bodies[b], data.oMf[model.body_frame_id(b)].translation, atol=1e-6), (k, b)
+        for j, name in enumerate(trc.names):
+            if name in markers and np.isfinite(trc.positions[k, j]).all():
+                marker_err.append(np.linalg.norm(np.asarray(markers[name]) - trc.positions[k, j]))
+    assert len(marker_err) > 40 and np.sqrt(np.mean(np.square(marker_err))) < 0.06

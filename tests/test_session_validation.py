@@ -251,8 +251,10 @@ def test_keypoints_with_another_frame_count_than_their_video_is_an_error(tmp_pat
     assert err.value.path == tmp_path / "keypoints" / "A01_J1" / "cam1.csv"
     # a container may count a few frames that do not decode: keypoints up to 3 frames short are a warning
     _keypoints(tmp_path / "keypoints" / "A01_J1" / "cam1.csv", n=6)
-    stage_keypoints(load_session(tmp_path), s.jumps[0], StageCache(None))
+    found: list[str] = []
+    stage_keypoints(load_session(tmp_path), s.jumps[0], StageCache(None), found)
     assert "6 frames of keypoints, the video A01_J1_cam1.mp4 counts 8" in capsys.readouterr().err
+    assert len(found) == 1 and "6 frames of keypoints" in found[0]          # for the jump's summary too
 
 
 def test_import_backend_without_keypoints_names_the_expected_path(tmp_path):   # D

@@ -114,13 +114,20 @@ def with_dependent_coordinates(model, q: np.ndarray) -> tuple[list[str], np.ndar
 
 
 def write_model_motion(path: str | Path, time: np.ndarray, q: np.ndarray, model, in_degrees: bool = False,
-                       extra_header: dict[str, str] | None = None) -> Path:
+                       extra_header: dict[str, str] | None = None, extra_columns=None) -> Path:
     """Write q (n, nq) of ``model`` as an OpenSim .mot with its dependent coordinates appended; in degrees
-    (rotational coordinates and couplings of rotational ones) when ``in_degrees``."""
+    (rotational coordinates and couplings of rotational ones) when ``in_degrees``. extra_columns: (names,
+    values (n, m) rad or m, rotational (m,) bool) appended after them (``osim_export.osim_only_coordinates``).
+    In degrees OpenSim converts only the coordinates it types as rotational: a coupled one (``knee_angle_r_beta``
+    of an .osim export drives rotations and translations) would be misread, so write radians for OpenSim."""
     names, values = with_dependent_coordinates(model, q)
     rot = list(rotational_mask(model))
     deps = getattr(model, "dependent_coordinates", None) or {}
     for n in names[len(rot):]:
         rot.append(bool(rot[list(model.coordinate_names).index(deps[n]["independent"])]))
+    if extra_columns is not None:
+        more, vals, more_rot = extra_columns
+        names, values = names + list(more), np.hstack([values, np.asarray(vals, dtype=float)])
+        rot += [bool(r) for r in more_rot]
     return write_motion(path, time, values, names, in_degrees=in_degrees, rotational=np.asarray(rot, bool),
                         extra_header=extra_header)

@@ -1,7 +1,8 @@
 """The musculoskeletal model: file format, Pinocchio skeleton, OpenSim import, scaling.
 
 ``load_model(path=None)`` reads a takeoff model file (None -> the shipped default model); ``import_osim``
-converts an OpenSim model (needs ``opensim``, imported lazily). See docs/model_format.md.
+converts an OpenSim model (needs ``opensim``, imported lazily); ``export_osim`` writes one (no ``opensim``
+needed). See docs/model_format.md.
 """
 from takeoff.model.evaluate import (PointSet, body_poses, com, com_jacobian, marker_jacobians, point_set,
                                     resolve_point, site_positions)
@@ -13,6 +14,13 @@ def import_osim(osim_path, muscles="all", **kwargs) -> Model:
     from takeoff.model.osim_import import import_osim as _imp
 
     return _imp(osim_path, muscles=muscles, **kwargs)
+
+
+def export_osim(model, path, gravity=None, **kwargs):
+    """Write ``model`` as an OpenSim .osim file (see takeoff.model.osim_export.export_osim; no opensim needed)."""
+    from takeoff.model.osim_export import export_osim as _exp
+
+    return _exp(model, path, gravity=gravity, **kwargs)
 
 
 def scale_model(model, height_m=None, mass_kg=None, segment_scales=None, **kwargs) -> Model:
@@ -30,5 +38,5 @@ def segment_scales_from_keypoints(model, points_3d, keypoint_names, skeleton):
 
 
 __all__ = ["Model", "PointSet", "DEFAULT_MODEL_PATH", "load_model", "save_model", "model_from_dict",
-           "import_osim", "scale_model", "segment_scales_from_keypoints", "site_positions",
+           "import_osim", "export_osim", "scale_model", "segment_scales_from_keypoints", "site_positions",
            "marker_jacobians", "point_set", "resolve_point", "com", "com_jacobian", "body_poses"]

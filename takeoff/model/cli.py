@@ -1,4 +1,5 @@
-"""`takeoff model import|info|moment-arms`: convert an OpenSim model, describe a model, evaluate muscle geometry."""
+"""`takeoff model import|export|info|moment-arms`: convert an OpenSim model (and back), describe a model, evaluate
+muscle geometry."""
 from __future__ import annotations
 
 import json
@@ -9,7 +10,7 @@ from pathlib import Path
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("model", help="musculoskeletal model: import from OpenSim, info, moment arms")
+    p = subparsers.add_parser("model", help="musculoskeletal model: import from / export to OpenSim, info, moment arms")
     sub = p.add_subparsers(dest="model_command", metavar="SUBCOMMAND")
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -24,6 +25,17 @@ def register(subparsers) -> None:
                      help="keep the sampled OpenSim muscle paths and the walks that screen them for jumps here, "
                           "and reuse them on the next import")
     imp.set_defaults(func=_import)
+
+    exp = sub.add_parser("export", help="write a takeoff model file as an OpenSim .osim model (skeleton, markers; "
+                                        "no muscles; opensim not needed)")
+    exp.add_argument("file", nargs="?", default=None, help="takeoff model file (default: the shipped model)")
+    exp.add_argument("--out", required=True, help="OpenSim model to write (.osim)")
+    exp.add_argument("--gravity", nargs=3, type=float, default=None, metavar=("GX", "GY", "GZ"),
+                     help="gravity in the ground frame, m/s^2 (default: the model's)")
+    exp.add_argument("--keypoint-skeleton", default=None, metavar="SKELETON",
+                     help="name this skeleton's keypoint sites by their bare keypoint names, as the session's .trc "
+                          "columns (default: every site is SKELETON:KEYPOINT)")
+    exp.set_defaults(func=_export)
 
     info = sub.add_parser("info", help="bodies, coordinates, muscles, mass, sites of a model file")
     info.add_argument("file", nargs="?", default=None, help="takeoff model file (default: the shipped model)")
@@ -77,6 +89,35 @@ def _import(args) -> int:
         save_model(model, args.out)
     print(f"wrote {args.out}")
     print(_summary_text(model, brief=True))
+    return 0
+
+
+def _export(args) -> int:
+    from takeoff.errors import InputError
+    from takeoff.fileio import check_outputs
+    from takeoff.model import load_model
+    from takeoff.model.model import DEFAULT_MODEL_PATH
+    from takeoff.model.osim_export import coupled_coordinates, export_osim, link_bodies
+
+    source = args.file if args.file is not None else DEFAULT_MODEL_PATH
+    check_outputs({"--out": args.out}, inputs=[source])
+    if Path(args.out).suffix.lower() != ".osim":
+        raise InputError(f"--out must be an OpenSim model file ending in .osim, found "
+                         f"{Path(args.out).suffix or 'no suffix'!r}", args.out)
+    model = load_model(args.file)
+    start = time.perf_counter()
+    export_osim(model, args.out, gravity=args.gravity, keypoint_skeleton=args.keypoint_skeleton)
+    coupled = coupled_coordinates(model)
+    extra = [n for n in coupled if n not in model.dependent_coordinates]
+    links = len(link_bodies(model))
+    print(f"wrote {args.out} ({time.perf_counter() - start:.2f} s): {len(model.body_names)} bodies "
+          f"(+ {links} massless link bodies), {model.n_coordinates} coordinates + {len(coupled)} coupled ones "
+          f"(CoordinateCouplerConstraints), mass {model.mass:.3f} kg")
+    if extra:
+        print(f"  {len(extra)} coupled coordinates exist only in the .osim (axis chains of fitted joints, e.g. "
+              f"{extra[0]}); they are free to satisfy constraints: assembly sets them from the model's coordinates")
+    print("  muscles are NOT exported (takeoff stores muscle paths as fitted polynomials, not OpenSim path points); "
+          "no mesh geometry")
     return 0
 
 

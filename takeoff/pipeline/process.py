@@ -46,12 +46,17 @@ class JumpJob:
 
 @dataclass
 class StageLog:
+    """Runs a jump's stages with progress lines on stderr and their times; with ``cache`` (a StageCache) a stage
+    whose cached steps were all found says so ("from the cache")."""
+
     jump: str
     quiet: bool = False
     times: dict[str, float] = field(default_factory=dict)
+    cache: Any = None
 
     def run(self, stage: str, fn, *args, **kwargs):
         start = time.perf_counter()
+        hits, misses = (len(self.cache.hits), len(self.cache.misses)) if self.cache is not None else (0, 0)
         if not self.quiet:
             print(f"[{self.jump}] {stage} ...", file=sys.stderr, flush=True)
         try:
@@ -62,7 +67,9 @@ class StageLog:
             raise StageError(stage, f"{type(exc).__name__}: {exc}") from exc
         self.times[stage] = time.perf_counter() - start
         if not self.quiet:
-            print(f"[{self.jump}] {stage} done in {self.times[stage]:.2f} s", file=sys.stderr, flush=True)
+            cached = (self.cache is not None and len(self.cache.hits) > hits and len(self.cache.misses) == misses)
+            print(f"[{self.jump}] {stage} done in {self.times[stage]:.2f} s{' (from the cache)' if cached else ''}",
+                  file=sys.stderr, flush=True)
         return value
 
 
@@ -75,10 +82,12 @@ def find_jump(session: Session, key: str) -> JumpSpec:
 
 
 # --- stages --------------------------------------------------------------------------------------------------
-def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict:
+def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache, warnings: list | None = None) -> dict:
     """Camera -> KeypointSeries, from precomputed files or the pose backend; fps checked against the session.
     Precomputed keypoints are read first, and checked against their video's frame count and the release frame
-    before any pose estimation runs. Keypoints missing in every frame of a camera are warned about on stderr."""
+    before any pose estimation runs. Keypoints a few frames short of their video, and keypoints missing in every
+    frame of a camera, are warned about on stderr and appended to ``warnings`` if given."""
+    found: list[str] = []
     from takeoff.keypoints import load_keypoints
     from takeoff.pipeline.input_checks import (check_fps, check_keypoint_frames, check_release_frame,
                                                missing_keypoint_warnings)
@@ -95,7 +104,7 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict
             if cam in jump.videos:
                 short = check_keypoint_frames(series[cam], jump.videos[cam])
                 if short:
-                    print(f"[{jump.key}] warning: {short}", file=sys.stderr, flush=True)
+                    found.append(short)
     check_release_frame(session, jump, {c: s.n_frames for c, s in series.items()})
     for cam in session.cameras.names:
         if cam not in series:
@@ -112,8 +121,11 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache) -> dict
     counts = {c: s.n_frames for c, s in series.items()}
     if len(set(counts.values())) > 1 and session.processing.sync == "fixed" and not session.processing.offsets:
         raise InputError(f"cameras have different frame counts {counts}", session.file)
-    for w in missing_keypoint_warnings(series):
+    found += missing_keypoint_warnings(series)
+    for w in found:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
+    if warnings is not None:
+        warnings += found
     return series
 
 
@@ -350,14 +362,15 @@ def process_jump(job: JumpJob) -> dict:
     jump_dir = out / "jumps"
     jump_dir.mkdir(parents=True, exist_ok=True)
     cache = StageCache(out / ".cache", force=job.force)
-    log = StageLog(jump.key, job.quiet)
+    log = StageLog(jump.key, job.quiet, cache=cache)
     p = session.processing
     spec = session.athletes[jump.athlete]
 
     input_warnings = log.run("inputs", check_jump_inputs, session, jump)
     for w in input_warnings:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
-    series = log.run("keypoints", stage_keypoints, session, jump, cache)
+    keypoint_warnings: list[str] = []
+    series = log.run("keypoints", stage_keypoints, session, jump, cache, keypoint_warnings)
     cameras, calib_report = log.run("calibration", stage_cameras, session, cache)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
     print(f"[{jump.key}] sync: {qc.sync_text(sync_report.offsets, sync_report.reference)} "
@@ -370,9 +383,7 @@ def process_jump(job: JumpJob) -> dict:
     warnings = [check["message"]] if check and check["flagged"] else []
     for w in warnings:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
-    from takeoff.pipeline.input_checks import missing_keypoint_warnings
-
-    warnings = input_warnings + missing_keypoint_warnings(series) + warnings   # these have been printed
+    warnings = input_warnings + keypoint_warnings + warnings   # these have been printed
     names = next(iter(synced.values())).names
     fps = session.cameras.fps
     tri = log.run("triangulation", lambda: cache.run(
@@ -427,6 +438,11 @@ def process_jump(job: JumpJob) -> dict:
                                           release_kink))))
     fit = restore_fit(fit)
     model, ik = fit.model, fit.ik
+    from takeoff.kinematics.uncertainty import coordinate_sd
+
+    sd = log.run("coordinate uncertainty", coordinate_sd, model, ik.q, points, names, weights, p.skeleton,
+                 fit.noise_cov)
+    sd_median = qc.median_sd(sd, model)
     cutoff = cutoff_for(fit.per_frame.q)
     rel0 = first_release(model, fit.per_frame.q, cutoff)
     # the low-pass runs on the contact and the flight apart: one filter over both would round off the push's end
@@ -473,6 +489,7 @@ def process_jump(job: JumpJob) -> dict:
     found = [w for w in (qc.gaps_warning(gaps), qc.calibration_warning(calib_report),
                          qc.aero_outside_warning(loads, contact_frames, aero_db.ANGLE_NAMES),
                          qc.saturation_warning(saturated, n),
+                         qc.undetermined_warning(sd_median),
                          qc.sync_warning(sync_report.offsets, sync_report.quality.get("first_estimate_frames"),
                                          SYNC_SEARCH_FRAMES)) if w]
     for w in found:
@@ -488,6 +505,8 @@ def process_jump(job: JumpJob) -> dict:
         "points_filled": int(sum(g.length for g in gaps.filled)),   # keypoint-frames filled in gaps
         "gaps_left": len(gaps.unfilled),
         "filter_cutoff_hz": float(cutoff),
+        # per coordinate, the median over the frames of the SD its frame's points allow (deg; mm for translations)
+        "coordinate_sd_median": sd_median,
         "sync_offsets_frames": {k: float(v) for k, v in sync_report.offsets.items()},
         "sync_method": sync_report.method,
         # the 2D method's offsets before the 3D refinement (absent when the offsets are fixed by hand)
@@ -536,7 +555,7 @@ def process_jump(job: JumpJob) -> dict:
 
 # the files write_jump_outputs writes, as suffixes of the jump's stem (jumps/<athlete>_<jump>)
 JUMP_OUTPUT_SUFFIXES = (".result.npz", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", "_so_activations.sto",
-                        "_model.json", ".mcap")
+                        "_model.json", "_model.osim", ".mcap")
 
 
 def jump_output_files(jump_dir: Path, key: str) -> list[Path]:
@@ -547,10 +566,12 @@ def jump_output_files(jump_dir: Path, key: str) -> list[Path]:
 def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
     """The jump's files: result .npz, MCAP log, tidy CSV, each stage in OpenSim formats (.trc, _ik.mot,
     _id.sto, _grf.mot, _so_activations.sto) and the athlete's scaled model (_model.json, with which
-    ``takeoff id`` and ``takeoff so`` read those files)."""
+    ``takeoff id`` and ``takeoff so`` read those files; _model.osim, its skeleton for OpenSim, in which the
+    .trc's keypoints are markers and the _ik.mot sets every coordinate)."""
     from takeoff.dynamics import write_grf_mot
     from takeoff.kinematics import write_model_motion
     from takeoff.model.model import save_model
+    from takeoff.model.osim_export import export_osim, osim_only_coordinates
     from takeoff.opensim_files import write_storage, write_trc
     from takeoff.outputs import save_result
     from takeoff.outputs.mcap_log import write_mcap
@@ -565,8 +586,10 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
     gravity = TableFrame(inclination=np.radians(result.settings.get("table_inclination_deg", 0.0))).gravity
     frame = {"frame": "table (X along the table, Y normal up, Z right)",
              "gravity": " ".join(f"{g:.6g}" for g in gravity)}
+    # with the .osim's own coupled coordinates too (the fitted knees' axis chains), so that OpenSim places every
+    # body from the file alone
     write_model_motion(stem.with_name(stem.name + "_ik.mot"), result.time, result.coordinates.values, model,
-                       extra_header=frame)
+                       extra_header=frame, extra_columns=osim_only_coordinates(model, result.coordinates.values))
     # the generalised forces (what static optimisation balances: `takeoff so --id` on this file with the
     # pipeline's SO_SETTINGS and --filter-hz 0 gives its activations); the joint moments proper, as OpenSim's ID
     # reports them, are in the CSV and MCAP
@@ -578,4 +601,6 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
         write_storage(stem.with_name(stem.name + "_so_activations.sto"), result.time, result.activations.names,
                       result.activations.values, title="Static Optimization")
     save_model(model, stem.with_name(stem.name + "_model.json"))
+    export_osim(model, stem.with_name(stem.name + "_model.osim"), gravity=gravity,
+                keypoint_skeleton=result.settings.get("skeleton"))
     write_mcap(result, stem.with_suffix(".mcap"), images=images)

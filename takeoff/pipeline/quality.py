@@ -114,6 +114,34 @@ def saturation_warning(saturated: dict[str, int], n_frames: int) -> str | None:
             "there the model's strength limits the solution, and their activations and torques are lower bounds")
 
 
+UNDETERMINED_SD_DEG = 30.0   # a rotation whose frames' points allow a median SD above this is not measured
+
+
+def median_sd(sd: np.ndarray, model) -> dict[str, dict[str, float]]:
+    """{"deg": rotation -> median over the frames of its SD, "mm": translation -> the same}, from the SD
+    (n, nq) rad or m of ``takeoff.kinematics.uncertainty.coordinate_sd``; locked coordinates left out."""
+    from takeoff.kinematics.motion import rotational_mask
+
+    out: dict[str, dict[str, float]] = {"deg": {}, "mm": {}}
+    for j, (name, rot) in enumerate(zip(model.coordinate_names, rotational_mask(model))):
+        col = sd[:, j][np.isfinite(sd[:, j])]
+        if col.size:
+            out["deg" if rot else "mm"][name] = round(float(np.median(col)) * (180 / np.pi if rot else 1e3), 2)
+    return out
+
+
+def undetermined_warning(sd_median: dict[str, dict[str, float]]) -> str | None:
+    """A warning naming the rotations the keypoints hardly determine: median SD per frame above
+    ``UNDETERMINED_SD_DEG`` (sd_median from ``median_sd``)."""
+    bad = sorted(((n, v) for n, v in sd_median.get("deg", {}).items() if v > UNDETERMINED_SD_DEG),
+                 key=lambda kv: -kv[1])
+    if not bad:
+        return None
+    listed = _listed([f"{n} {v:.0f}°" for n, v in bad])
+    return (f"kinematics: the keypoints hardly determine {len(bad)} coordinate(s) (median SD per frame: {listed}); "
+            "their curves come from the smoothing, the joint limits and the start pose, not from the data")
+
+
 def gaps_warning(gaps) -> str | None:
     """A warning listing the keypoint gaps left NaN (longer than the fill limit, or at the clip's ends).
     gaps: ``GapFillResult``."""

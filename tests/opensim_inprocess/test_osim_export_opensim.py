@@ -1,0 +1,100 @@
+"""`takeoff.model.osim_export` against OpenSim 4.6 in this process: the exported model's body poses, mass, CoM
+and inverse dynamics equal takeoff's (the default model, a scaled one and a small model with chains, mimics and
+welds), assembly rebuilds the chains' coupled coordinates, and the pipeline's _ik.mot columns are its
+coordinates."""
+import numpy as np
+import pytest
+from conftest import requires_opensim
+
+from takeoff.model import export_osim
+from takeoff.model.osim_export import check_against_opensim
+from test_osim_export import _small_model_doc, default_model, scaled_model  # noqa: F401 (fixtures)
+
+pytestmark = requires_opensim
+
+
+@pytest.mark.parametrize("which", ["default_model", "scaled_model"])
+def test_opensim_kinematics_mass_com_and_inverse_dynamics(which, request, tmp_path):
+    model = request.getfixturevalue(which)
+    g = [0.4, -9.79, -0.2]
+    path = export_osim(model, tmp_path / "m.osim", gravity=g)
+    err = check_against_opensim(model, path, n_poses=20, seed=3, gravity=g)
+    assert err["n_poses"] == 21
+    assert err["mass_kg"] < 1e-12
+    # the fitted patellofemoral joints place revolutes up to 2.4e6 m from the knee (near-translations): a 1e-16
+    # rounding of an angle (in either program, or of the exported Euler angles) moves the patella by ~1e-10 m,
+    # up to ~1e-9 m over hundreds of poses; every other body agrees to 1e-9 m
+    by_body = err["body_position_by_body_m"]
+    assert set(by_body) == set(model.body_names)
+    assert max(v for b, v in by_body.items() if not b.startswith("patella")) < 1e-9
+    assert err["body_position_m"] < 3e-9 and err["body_rotation_rad"] < 1e-9
+    assert err["com_m"] < 1e-9
+    assert err["id_rel"] < 1e-6
+
+
+def test_opensim_assembly_recovers_coupled_coordinates(default_model, tmp_path):
+    """A motion with only the takeoff coordinates (the extra chain coordinates absent): assembly restores them."""
+    import opensim as osim
+
+    import pinocchio as pin
+
+    model = default_model
+    om = osim.Model(str(export_osim(model, tmp_path / "m.osim")))
+    state = om.initSystem()
+    cs = om.getCoordinateSet()
+    q = np.random.default_rng(5).uniform(model.coordinate_ranges[:, 0], model.coordinate_ranges[:, 1])
+    q[model.locked] = model.default_q[model.locked]
+    for i, n in enumerate(model.coordinate_names):
+        cs.get(n).setValue(state, q[i], False)
+    om.assemble(state)
+    data = model.create_data()
+    pin.framesForwardKinematics(model.pin_model, data, q)
+    for b in model.body_names:
+        p = om.getBodySet().get(b).getTransformInGround(state).p()
+        assert np.allclose([p.get(k) for k in range(3)], data.oMf[model.body_frame_id(b)].translation, atol=1e-6)
+
+
+
+def test_small_model_against_opensim(tmp_path):
+    from takeoff.model import model_from_dict
+
+    model = model_from_dict(_small_model_doc())
+    path = export_osim(model, tmp_path / "small.osim")
+    err = check_against_opensim(model, path, n_poses=20, seed=1)
+    assert err["body_position_m"] < 1e-12 and err["body_rotation_rad"] < 1e-12 and err["com_m"] < 1e-12
+    assert err["mass_kg"] < 1e-12 and err["id_rel"] < 1e-9
+
+
+def test_ik_mot_sets_every_coordinate_of_the_export(default_model, tmp_path):
+    """The pipeline's _ik.mot (its dependent columns, and the .osim's own coupled ones: osim_only_coordinates) has
+    one column per coordinate of the exported model; set from a row alone (radians, as the pipeline writes it),
+    without assembly, every body is where takeoff's skeleton puts it."""
+    import opensim as osim
+    import pinocchio as pin
+
+    from takeoff.kinematics.motion import write_model_motion
+    from takeoff.model.osim_export import osim_only_coordinates
+
+    model = default_model
+    rng = np.random.default_rng(8)
+    q = rng.uniform(model.coordinate_ranges[:, 0], model.coordinate_ranges[:, 1], (3, model.n_coordinates))
+    q[:, model.locked] = model.default_q[model.locked]
+    mot = write_model_motion(tmp_path / "jump_ik.mot", np.array([0.0, 0.01, 0.02]), q, model,
+                             extra_columns=osim_only_coordinates(model, q))
+    om = osim.Model(str(export_osim(model, tmp_path / "m.osim")))
+    state = om.initSystem()
+    table = osim.TimeSeriesTable(str(mot))
+    labels = list(table.getColumnLabels())
+    cs = om.getCoordinateSet()
+    assert sorted(labels) == sorted(cs.get(i).getName() for i in range(cs.getSize()))
+    data = model.create_data()
+    for k in range(3):
+        row = table.getRowAtIndex(k)
+        for i, name in enumerate(labels):
+            cs.get(name).setValue(state, row[i], False)
+        om.realizePosition(state)
+        pin.framesForwardKinematics(model.pin_model, data, q[k])
+        for b in model.body_names:
+            p = om.getBodySet().get(b).getPositionInGround(state)
+            assert np.allclose([p.get(0), p.get(1), p.get(2)], data.oMf[model.body_frame_id(b)].translation,
+                               atol=1e-6), (k, b)
