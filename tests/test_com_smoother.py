@@ -262,3 +262,24 @@ def test_jerk_prior_and_release_window_beat_reml_on_a_noisy_push():
     assert float(f2.lam) < 0.1 * float(f1.lam)            # lambda = noise variance / jerk_sd^2
     with pytest.raises(InputError, match="jerk_sd"):
         fit_com_table(t, y, on, known, smoothing=("jerk_sd", -1.0))
+
+
+def test_ramped_release_window_loosens_the_jerk_penalty_smoothly():
+    """("ramp"): the jerk penalty's rows are divided by a factor that rises from 1 at the window's start to the
+    full factor at the release (a raised cosine), instead of stepping to it; outside the window they are as
+    without a window (what it does to the pipeline's GRF: process.RELEASE_JERK)."""
+    from takeoff.dynamics.com_smoother import _Design
+
+    t = np.arange(60) / 120.0
+    flight = t > 0.4                                   # release after the frame at 0.4 s
+    y = np.zeros(60)
+    plain = _Design(t, y, flight, np.full(60, -9.8), None, 1, True, None)
+    step = _Design(t, y, flight, np.full(60, -9.8), None, 1, True, (0.08, 3.0))
+    ramp = _Design(t, y, flight, np.full(60, -9.8), None, 1, True, (0.08, 3.0, "ramp"))
+    row_norm = [np.linalg.norm(d.D, axis=1) for d in (plain, step, ramp)]
+    gain_step, gain_ramp = row_norm[0] / row_norm[1], row_norm[0] / row_norm[2]
+    in_window = np.flatnonzero(np.abs(gain_step - 3.0) < 1e-9)
+    assert in_window.size >= 9 and np.allclose(gain_step[:in_window[0]], 1.0)
+    ramp_in = gain_ramp[in_window]
+    assert ramp_in[0] == pytest.approx(1.0, abs=0.05) and ramp_in[-1] == pytest.approx(3.0, abs=1e-9)
+    assert np.all(np.diff(ramp_in) > 0) and np.allclose(gain_ramp[:in_window[0]], 1.0)

@@ -8,7 +8,7 @@ import pytest
 
 from takeoff.kinematics.ik import ik_problem, inverse_kinematics
 from takeoff.kinematics.solver import PointKinematics
-from takeoff.kinematics.uncertainty import SD_CAP_RAD, coordinate_sd
+from takeoff.kinematics.uncertainty import SD_CAP_RAD, coordinate_sd, median_sd
 from takeoff.pipeline import quality as qc
 from takeoff.pipeline.process import take_off_model
 
@@ -57,7 +57,7 @@ def test_a_straight_arm_leaves_the_humerus_rotation_undetermined(noisy_solutions
     model, _, sd = noisy_solutions
     bent, straight = (np.degrees(np.median(sd[:, model.coordinate_index(c)])) for c in ("arm_rot_r", "arm_rot_l"))
     assert bent < 10.0 and straight > 40.0, (bent, straight)
-    w = qc.undetermined_warning(qc.median_sd(sd, model))
+    w = qc.undetermined_warning(median_sd(sd, model))
     assert w.startswith("kinematics: the keypoints hardly determine 1 coordinate(s) (median SD per frame: arm_rot_l")
     assert "arm_rot_r" not in w and qc.undetermined_warning({"deg": {"knee_angle_r": 3.0}, "mm": {}}) is None
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -62,6 +63,8 @@ def test_mcap_reads_back(tmp_path):
     video = tmp_path / "cam.mp4"
     _write_video(video)
     r = example_result(video=str(video))
+    r = replace(r, quality={**r.quality, "warnings": ["sync: a", "kinematics: b"],
+                            "sync_offsets_frames": {"cam1": 0.0, "cam2": -0.38}})
     out = write_mcap(r, tmp_path / "jump.mcap", images=True, image_scale=0.5)
     with open(out, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
@@ -72,6 +75,8 @@ def test_mcap_reads_back(tmp_path):
         assert channels["/plot/grf"].encoding == "jsonschema"
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         assert meta["takeoff"]["athlete_id"] == "A01" and meta["takeoff"]["jump"] == "J1"
+        assert meta["takeoff"]["warnings"] == "sync: a\nkinematics: b"      # the cover's warnings, for Foxglove
+        assert json.loads(meta["takeoff"]["sync_offsets_frames"]) == {"cam1": 0.0, "cam2": -0.38}
         counts: dict[str, int] = {}
         last: dict[str, int] = {}
         fh.seek(0)

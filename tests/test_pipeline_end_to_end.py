@@ -25,7 +25,7 @@ def validation(tmp_path_factory):
 
 
 def test_validation_errors_stay_at_their_measured_level(validation):
-    """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 6.5 %) and joint angles <= 3 deg
+    """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 4.1 %) and joint angles <= 3 deg
     (measured 2.60 deg); moments and activations guarded at their measured level (0.85 N·m/kg, 0.19)."""
     (key, e), = validation["jumps"].items()
     assert "error" not in e, e

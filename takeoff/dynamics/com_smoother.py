@@ -18,10 +18,12 @@ the raw (IK) CoM of the whole clip by penalised least squares with the physics t
   residual of the flight fits (``smoothing="noise"``, needs flight frames), or a given number.
 - For the table fit also ``("jerk_sd", s)``: the penalty as a prior, jerk white noise of density s^2, so lambda
   = noise variance / s^2 with the noise variance from the residuals (it follows the data's noise level), and
-  ``release_jerk=(window_s, factor)``: factor times the jerk allowed in the window before release, where the
+  ``release_jerk=(window_s, factor[, "ramp"])``: factor times the jerk allowed in the window before release (with
+  "ramp" rising from 1 to factor over the window, raised cosine), where the
   force of a push falls fastest. REML undersmoothed the synthetic take-off (12.6 dof, 24 % BW GRF over six jumps);
-  the pipeline's prior (``process.TAKEOFF_JERK_SD`` = 8, ``RELEASE_JERK`` = (0.05, 3)), chosen on six jumps of
-  seed 0, gives 8.6 % BW there and 8.2 % on six held-out jumps of seed 1.
+  the pipeline's prior (``process.TAKEOFF_JERK_SD`` = 8, ``RELEASE_JERK`` then (0.05, 3)), chosen on six jumps of
+  seed 0, gave 8.6 % BW there and 8.2 % on six held-out jumps of seed 1; with the ramped window (0.08, 3, "ramp",
+  chosen on seed 0 as well) 7.6 % there, 8.3 and 8.0 % on seeds 1 and 2.
 
 For a take-off from a table (``fit_com_table``, ``physics="table"``) the contact physics of the table variant
 of ``estimate_grf`` is used as well: friction mu N along the table and no lateral force, so in contact only the
@@ -161,15 +163,20 @@ class _Design:
         D = np.array(rows) if rows else np.zeros((0, cols.size))
         b = np.array(b)
         if release_jerk is not None and rows:
-            # before a release (contact -> flight) the force falls fastest: allow `factor` times the jerk there
-            window, factor = release_jerk
+            # before a release (contact -> flight) the force falls fastest: allow `factor` times the jerk there;
+            # a third entry "ramp": the factor rises from 1 to `factor` over the window (raised cosine)
+            window, factor = release_jerk[:2]
+            ramp = len(release_jerk) > 2 and release_jerk[2] == "ramp"
             rel_t = t[np.flatnonzero(~flight[:-1] & flight[1:])]
             t_row = np.array(row_t)
-            near = np.zeros(len(rows), bool)
+            gain = np.ones(len(rows))
             for tr in rel_t:
-                near |= (t_row >= tr - window - 1e-9) & (t_row <= tr + 1e-9)
-            D[near] /= factor
-            b[near] /= factor
+                x = (t_row - (tr - window)) / window            # 0 at the window's start, 1 at the release
+                inside = (x >= -1e-9) & (t_row <= tr + 1e-9)
+                w = 0.5 - 0.5 * np.cos(np.pi * np.clip(x, 0.0, 1.0)) if ramp else np.ones_like(x)
+                gain = np.where(inside, np.maximum(gain, 1.0 + (factor - 1.0) * w), gain)
+            D /= gain[:, None]
+            b /= gain
         self.D, self.b = D, b
         self.P = D.T @ D
         self.Db = D.T @ self.b
@@ -386,7 +393,8 @@ def fit_com_table(time, c_raw, contact, known_acceleration, mu=0.018, noise_cova
     in-run in a steady crouch before the extension; the end of a clip is where a smoother knows least, and
     without the prior the estimate there drifts by up to 1 g. None = off. smoothing: 'reml', 'gcv', a number
     (lambda relative to the data scale) or ("jerk_sd", s), s in m/s^3/sqrt(s) (module doc); release_jerk:
-    (window_s, factor) or None: the jerk penalty divided by factor^2 in the window before each release.
+    (window_s, factor) or None: the jerk penalty divided by factor^2 in the window before each release;
+    (window_s, factor, "ramp"): by a factor rising smoothly from 1 to factor^2 over the window.
     Returns a ComFit ((n, 3) arrays;
     lam, dof of the joint fit)."""
     t = np.asarray(time, dtype=float)

@@ -113,6 +113,7 @@ def run_ik(args: argparse.Namespace) -> int:
     from takeoff.kinematics.gapfill import fill_gaps
     from takeoff.kinematics.ik import inverse_kinematics
     from takeoff.kinematics.motion import write_model_motion
+    from takeoff.kinematics.uncertainty import coordinate_sd, median_sd
     from takeoff.opensim_files import read_trc, write_storage
 
     inputs = [args.markers] + ([Path(args.model)] if args.model != "default" else [])
@@ -201,7 +202,10 @@ def run_ik(args: argparse.Namespace) -> int:
                     [float(time[0]), float(time[-1])], "rate_hz": rate, "cutoff_hz": cutoff,
                     "gap_fill": gaps.summary(), "arms_after_trunk": bool(args.arms_after_trunk),
                     "shoulder_blade_markers": blade, "trunk_pitch_crossover_hz": args.trunk_pitch_crossover,
-                    "rmse_per_frame_m": [None if np.isnan(v) else float(v) for v in res.rmse]})
+                    "rmse_per_frame_m": [None if np.isnan(v) else float(v) for v in res.rmse],
+                    # how well each frame's points determine each coordinate (takeoff.kinematics.uncertainty)
+                    "coordinate_sd_median": median_sd(coordinate_sd(model, res.q, pts, md.names,
+                                                                    skeleton=args.skeleton), model)})
     if args.summary_json:
         atomic_write_text(args.summary_json, json.dumps(summary, indent=2))
     print(f"ik: {summary['frames_solved']}/{summary['frames']} frames, {len(res.marker_names)} points, "

@@ -57,3 +57,16 @@ def coordinate_sd(model, q: np.ndarray, points: np.ndarray, names, weights: np.n
         var = s2 * np.einsum("ij,j,ij->i", vecs, 1.0 / vals, vecs)
         sd[i, mov] = np.minimum(np.sqrt(var), SD_CAP_RAD)
     return sd
+
+
+def median_sd(sd: np.ndarray, model) -> dict[str, dict[str, float]]:
+    """{"deg": rotation -> median over the frames of its SD, "mm": translation -> the same}, from the SD
+    (n, nq) rad or m of ``coordinate_sd``; locked coordinates left out."""
+    from takeoff.kinematics.motion import rotational_mask
+
+    out: dict[str, dict[str, float]] = {"deg": {}, "mm": {}}
+    for j, (name, rot) in enumerate(zip(model.coordinate_names, rotational_mask(model))):
+        col = sd[:, j][np.isfinite(sd[:, j])]
+        if col.size:
+            out["deg" if rot else "mm"][name] = round(float(np.median(col)) * (180 / np.pi if rot else 1e3), 2)
+    return out

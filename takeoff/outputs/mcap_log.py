@@ -218,7 +218,10 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                 "software": f"takeoff {__version__}", "fps": f"{r.fps}",
                 "release_time_s": "" if r.release_index is None else f"{r.time[r.release_index]:.4f}",
                 "frame": "table: X along the table (travel), Y normal up, Z right",
-                "settings": json.dumps(r.settings, default=str)}
+                "settings": json.dumps(r.settings, default=str),
+                # what the report's cover warns about (one per line), and the camera time offsets (frames)
+                "warnings": "\n".join(r.quality.get("warnings") or []),
+                "sync_offsets_frames": json.dumps(r.quality.get("sync_offsets_frames") or {})}
         w.add_metadata("takeoff", meta)
         json_channels = {}
         for name, fields in groups.items():

@@ -26,7 +26,12 @@ FILLED_POINT_WEIGHT = 0.3    # IK weight of a gap-filled keypoint (a measured on
 IN_RUN_ACCELERATION_SD = 2.0  # m/s^2: prior that the clip starts in the steady in-run (no normal CoM acceleration)
 TAKEOFF_JERK_SD = 8.0         # m/s^3/sqrt(s): prior roughness of the normal CoM acceleration on the table (a random
                               # walk: 4.4 m/s^2 SD over a 0.3 s push), against REML, which undersmoothed
-RELEASE_JERK = (0.05, 3.0)    # s, factor: in the last 50 ms before release the force may change 3x faster
+RELEASE_JERK = (0.08, 3.0, "ramp")   # s, factor: over the last 80 ms before release the jerk allowed rises
+                              # smoothly to 3x (the push's force falls ever faster into the release; a step to 3x at
+                              # 50 ms, as before, put a kink there and a straight ramp after it). Chosen on seed 0 of
+                              # `takeoff validate --jumps 6` from (0.08, 3), (0.10, 4), (0.10, 6): GRF 8.7 -> 7.6 % BW,
+                              # last 80 ms 9.9 -> 5.4; held out, seed 1 8.4 -> 8.3 (8.0 -> 6.6), seed 2 8.8 -> 8.0
+                              # (12.3 -> 9.1)
 RELEASE_KINK = (0.03, 0.03)   # s, factor: within 30 ms of the release the IK smoothing's acceleration penalty is 3 %
                               # (the push ends in a few ms: the joint accelerations change abruptly there); chosen
                               # on seeds 0 and 1 of `takeoff validate --jumps 6`, checked on held-out seed 2
@@ -438,11 +443,11 @@ def process_jump(job: JumpJob) -> dict:
                                           release_kink))))
     fit = restore_fit(fit)
     model, ik = fit.model, fit.ik
-    from takeoff.kinematics.uncertainty import coordinate_sd
+    from takeoff.kinematics.uncertainty import coordinate_sd, median_sd
 
     sd = log.run("coordinate uncertainty", coordinate_sd, model, ik.q, points, names, weights, p.skeleton,
                  fit.noise_cov)
-    sd_median = qc.median_sd(sd, model)
+    sd_median = median_sd(sd, model)
     cutoff = cutoff_for(fit.per_frame.q)
     rel0 = first_release(model, fit.per_frame.q, cutoff)
     # the low-pass runs on the contact and the flight apart: one filter over both would round off the push's end

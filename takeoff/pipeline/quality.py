@@ -117,22 +117,9 @@ def saturation_warning(saturated: dict[str, int], n_frames: int) -> str | None:
 UNDETERMINED_SD_DEG = 30.0   # a rotation whose frames' points allow a median SD above this is not measured
 
 
-def median_sd(sd: np.ndarray, model) -> dict[str, dict[str, float]]:
-    """{"deg": rotation -> median over the frames of its SD, "mm": translation -> the same}, from the SD
-    (n, nq) rad or m of ``takeoff.kinematics.uncertainty.coordinate_sd``; locked coordinates left out."""
-    from takeoff.kinematics.motion import rotational_mask
-
-    out: dict[str, dict[str, float]] = {"deg": {}, "mm": {}}
-    for j, (name, rot) in enumerate(zip(model.coordinate_names, rotational_mask(model))):
-        col = sd[:, j][np.isfinite(sd[:, j])]
-        if col.size:
-            out["deg" if rot else "mm"][name] = round(float(np.median(col)) * (180 / np.pi if rot else 1e3), 2)
-    return out
-
-
 def undetermined_warning(sd_median: dict[str, dict[str, float]]) -> str | None:
     """A warning naming the rotations the keypoints hardly determine: median SD per frame above
-    ``UNDETERMINED_SD_DEG`` (sd_median from ``median_sd``)."""
+    ``UNDETERMINED_SD_DEG`` (sd_median from ``takeoff.kinematics.uncertainty.median_sd``)."""
     bad = sorted(((n, v) for n, v in sd_median.get("deg", {}).items() if v > UNDETERMINED_SD_DEG),
                  key=lambda kv: -kv[1])
     if not bad:
