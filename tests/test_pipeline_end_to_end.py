@@ -60,7 +60,7 @@ def test_outputs_of_a_run(validation):
     out = Path(validation["out"]) / "results"
     jump = out / "jumps"
     for suffix in (".mcap", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", ".result.npz", "_model.json",
-                   "_model.osim"):
+                   "_model.osim", "_external_loads.mot", "_external_loads.xml"):
         assert (jump / f"A01_J1{suffix}").is_file(), suffix
     header = (jump / "A01_J1_ik.mot").read_text().split("endheader")[0]
     assert "frame=table" in header and "gravity=1.78712 -9.64244 0" in header   # the demo's 10.5 deg table

@@ -92,10 +92,11 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache, warning
     Precomputed keypoints are read first, and checked against their video's frame count and the release frame
     before any pose estimation runs. Keypoints a few frames short of their video, and keypoints missing in every
     frame of a camera, are warned about on stderr and appended to ``warnings`` if given."""
-    found: list[str] = []
     from takeoff.keypoints import load_keypoints
     from takeoff.pipeline.input_checks import (check_fps, check_keypoint_frames, check_release_frame,
                                                missing_keypoint_warnings)
+
+    found: list[str] = []
 
     series = {}
     skeleton = session.processing.skeleton
@@ -560,7 +561,7 @@ def process_jump(job: JumpJob) -> dict:
 
 # the files write_jump_outputs writes, as suffixes of the jump's stem (jumps/<athlete>_<jump>)
 JUMP_OUTPUT_SUFFIXES = (".result.npz", ".csv", ".trc", "_ik.mot", "_id.sto", "_grf.mot", "_so_activations.sto",
-                        "_model.json", "_model.osim", ".mcap")
+                        "_model.json", "_model.osim", ".mcap", "_external_loads.mot", "_external_loads.xml")
 
 
 def jump_output_files(jump_dir: Path, key: str) -> list[Path]:
@@ -570,7 +571,8 @@ def jump_output_files(jump_dir: Path, key: str) -> list[Path]:
 
 def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
     """The jump's files: result .npz, MCAP log, tidy CSV, each stage in OpenSim formats (.trc, _ik.mot,
-    _id.sto, _grf.mot, _so_activations.sto) and the athlete's scaled model (_model.json, with which
+    _id.sto, _grf.mot, _so_activations.sto, _external_loads.mot + .xml: every load the ID applied, as OpenSim's
+    ExternalLoads) and the athlete's scaled model (_model.json, with which
     ``takeoff id`` and ``takeoff so`` read those files; _model.osim, its skeleton for OpenSim, in which the
     .trc's keypoints are markers and the _ik.mot sets every coordinate)."""
     from takeoff.dynamics import write_grf_mot
@@ -602,6 +604,12 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool) -> None:
     write_storage(stem.with_name(stem.name + "_id.sto"), result.time, gf.names, gf.values,
                   title="Inverse Dynamics Generalized Forces", extra_header=frame)
     write_grf_mot(stem.with_name(stem.name + "_grf.mot"), result.time, result.grf)
+    # every load the ID applied (both feet + the aerodynamic parts) and the ExternalLoads XML that applies them in
+    # OpenSim's tools (ID on _model.osim + _ik.mot replays the generalised forces)
+    from takeoff.outputs.opensim_loads import write_external_loads
+
+    write_external_loads(result, stem.with_name(stem.name + "_external_loads.mot"),
+                         stem.with_name(stem.name + "_external_loads.xml"), model=model)
     if result.activations is not None:
         write_storage(stem.with_name(stem.name + "_so_activations.sto"), result.time, result.activations.names,
                       result.activations.values, title="Static Optimization")
