@@ -283,3 +283,6 @@ def test_ramped_release_window_loosens_the_jerk_penalty_smoothly():
     ramp_in = gain_ramp[in_window]
     assert ramp_in[0] == pytest.approx(1.0, abs=0.05) and ramp_in[-1] == pytest.approx(3.0, abs=1e-9)
     assert np.all(np.diff(ramp_in) > 0) and np.allclose(gain_ramp[:in_window[0]], 1.0)
+    for bad in ((0.08, 0.5), (0.0, 3.0), (0.08, 3.0, "Ramp")):
+        with pytest.raises(InputError, match="release_jerk"):
+            _Design(t, y, flight, np.full(60, -9.8), None, 1, True, bad)

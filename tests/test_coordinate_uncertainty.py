@@ -60,6 +60,10 @@ def test_a_straight_arm_leaves_the_humerus_rotation_undetermined(noisy_solutions
     w = qc.undetermined_warning(median_sd(sd, model))
     assert w.startswith("kinematics: the keypoints hardly determine 1 coordinate(s) (median SD per frame: arm_rot_l")
     assert "arm_rot_r" not in w and qc.undetermined_warning({"deg": {"knee_angle_r": 3.0}, "mm": {}}) is None
+    capped = qc.undetermined_warning({"deg": {"ankle_angle_r": 180.0, "arm_rot_l": 56.3}, "mm": {}})
+    assert capped == ("kinematics: the keypoints hardly determine 1 coordinate(s) (median SD per frame: arm_rot_l "
+                      "56°) and do not observe ankle_angle_r (no keypoint moves them); their curves come from the "
+                      "smoothing, the joint limits and the start pose, not from the data")
 
 
 def test_no_point_moves_it_gives_the_cap():

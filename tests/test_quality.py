@@ -88,14 +88,17 @@ def test_timeseries_frame_is_the_video_frame_and_reserves_carry_their_units():
     assert "reserve_pelvis_tx_N" in df and "reserve_knee_angle_r_Nm" in df and "reserve_pelvis_tx_Nm" not in df
 
 
-def test_sync_text_and_warning_for_offsets_the_3d_refinement_moved_far_or_left_at_its_search_edge():
-    offsets = {"cam1": 0.0, "cam2": -0.38, "cam3": 2.9, "cam4": -6.2}
-    assert qc.sync_text(offsets, "cam1") == "cam2 -0.38, cam3 +2.90, cam4 -6.20 frames against cam1"
-    first = {"cam1": 0.0, "cam2": -0.2, "cam3": 0.4, "cam4": -1.2}
+def test_sync_text_names_the_corrections_and_the_warning_the_offsets_left_at_the_search_edge():
+    offsets = {"cam1": 0.0, "cam2": -0.38, "cam3": 0.53, "cam4": -6.2}
+    assert qc.sync_text(offsets, "cam1") == "cam2 -0.38, cam3 +0.53, cam4 -6.20 frames against cam1"
+    # the synthetic 4-camera take-off: cross-correlation locked cam3 onto +4.76, the 3D fit found the truth
+    first = {"cam1": 0.0, "cam2": -0.2, "cam3": 4.76, "cam4": -1.2}
+    assert qc.sync_text(offsets, "cam1", first).endswith("against cam1 (the 3D fit moved cam3 from +4.76, cam4 "
+                                                          "from -1.20)")
     w = qc.sync_warning(offsets, first, search_frames=5.0)
     assert w.startswith("sync: cam4 -6.20 frames at the edge of the 3D search (5 frames either side")
-    assert "disagree for cam3 +0.40 -> +2.90 frames" in w and "cam2" not in w
-    assert qc.sync_warning(offsets, {**offsets, "cam3": 2.1}, search_frames=5.0) is None     # within a frame
+    assert "cam3" not in w                                       # a correction is not a warning
+    assert qc.sync_warning({**offsets, "cam4": -1.0}, first, search_frames=5.0) is None
     assert qc.sync_warning(offsets, None, search_frames=5.0) is None                         # fixed, not refined
 
 

@@ -165,8 +165,12 @@ class _Design:
         if release_jerk is not None and rows:
             # before a release (contact -> flight) the force falls fastest: allow `factor` times the jerk there;
             # a third entry "ramp": the factor rises from 1 to `factor` over the window (raised cosine)
-            window, factor = release_jerk[:2]
-            ramp = len(release_jerk) > 2 and release_jerk[2] == "ramp"
+            window, factor = float(release_jerk[0]), float(release_jerk[1])
+            mode = release_jerk[2] if len(release_jerk) > 2 else "step"
+            if not (window > 0 and factor >= 1) or mode not in ("step", "ramp") or len(release_jerk) > 3:
+                raise InputError(f"release_jerk must be (window_s > 0, factor >= 1[, 'step' | 'ramp']), got "
+                                 f"{release_jerk!r}")
+            ramp = mode == "ramp"
             rel_t = t[np.flatnonzero(~flight[:-1] & flight[1:])]
             t_row = np.array(row_t)
             gain = np.ones(len(rows))

@@ -24,7 +24,8 @@ def coordinate_sd(model, q: np.ndarray, points: np.ndarray, names, weights: np.n
     (n, k, 3) m named ``names`` (k,), with ``weights`` (n, k) (None: all 1), the keypoint set ``skeleton`` and the
     point ``noise_cov`` (3, 3) m^2 the IK used (``takeoff.kinematics.ik.inverse_kinematics``). NaN for locked
     coordinates and frames not solved; ``SD_CAP_RAD`` for a free coordinate no present point moves, or whose
-    SD exceeds it."""
+    SD exceeds it, and for every free coordinate of a frame with no more point coordinates than coordinates to
+    fit (3k <= m: no residual to estimate the noise from)."""
     from takeoff.kinematics.ik import ik_problem, noise_metric
     from takeoff.kinematics.solver import IKSolver
 

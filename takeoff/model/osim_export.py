@@ -396,12 +396,8 @@ def osim_text(model, gravity=None, keypoint_skeleton: str | None = None) -> str:
     # markers
     x.open("MarkerSet", "markerset")
     x.open("objects")
-    seen: set[str] = set()
-    for name, (body, offset) in marker_points(model, keypoint_skeleton).items():
+    for name, (body, offset) in marker_points(model, keypoint_skeleton).items():   # names unique by construction
         _check_name(name, "marker", src)
-        if name in seen:
-            raise ModelError(f"two markers named {name!r}", src)
-        seen.add(name)
         x.open("Marker", name)
         x.leaf("socket_parent_frame", _frame_path(body))
         x.leaf("location", _vec(offset))
@@ -429,7 +425,11 @@ def marker_points(model, keypoint_skeleton: str | None = None) -> dict:
             out[name] = (body, offset)
     for side, pts in model.contacts.items():
         for kp, (body, offset) in pts.items():
-            out[f"contact:{side}_{kp}"] = (body, offset)
+            name = f"contact:{side}_{kp}"
+            if name in out:
+                raise ModelError(f"foot contact {side} {kp} would be named {name!r}, which is already a marker or "
+                                 "site of the model", model.path or model.name)
+            out[name] = (body, offset)
     return out
 
 

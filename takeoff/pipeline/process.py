@@ -109,7 +109,8 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache, warning
             series[cam] = replace(s, camera=cam, fps=s.fps or session.cameras.fps)
             if cam in jump.videos:
                 short = check_keypoint_frames(series[cam], jump.videos[cam])
-                if short:
+                if short:   # printed now: a release-frame error just below may need it to be understood
+                    print(f"[{jump.key}] warning: {short}", file=sys.stderr, flush=True)
                     found.append(short)
     check_release_frame(session, jump, {c: s.n_frames for c, s in series.items()})
     for cam in session.cameras.names:
@@ -127,9 +128,10 @@ def stage_keypoints(session: Session, jump: JumpSpec, cache: StageCache, warning
     counts = {c: s.n_frames for c, s in series.items()}
     if len(set(counts.values())) > 1 and session.processing.sync == "fixed" and not session.processing.offsets:
         raise InputError(f"cameras have different frame counts {counts}", session.file)
-    found += missing_keypoint_warnings(series)
-    for w in found:
+    missing = missing_keypoint_warnings(series)
+    for w in missing:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
+    found += missing
     if warnings is not None:
         warnings += found
     return series
@@ -379,8 +381,10 @@ def process_jump(job: JumpJob) -> dict:
     series = log.run("keypoints", stage_keypoints, session, jump, cache, keypoint_warnings)
     cameras, calib_report = log.run("calibration", stage_cameras, session, cache)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
-    print(f"[{jump.key}] sync: {qc.sync_text(sync_report.offsets, sync_report.reference)} "
-          f"({sync_report.method})", file=sys.stderr, flush=True)
+    if not job.quiet:
+        first = sync_report.quality.get("first_estimate_frames")
+        print(f"[{jump.key}] sync: {qc.sync_text(sync_report.offsets, sync_report.reference, first)} "
+              f"({sync_report.method})", file=sys.stderr, flush=True)
     # the synced keypoints, the cameras and the settings: what the check and the triangulation depend on
     views_key = (digest({c: s.data for c, s in synced.items()}), {c: vars(cam) for c, cam in cameras.items()},
                  p.min_confidence, p.max_reprojection_px)
@@ -446,8 +450,9 @@ def process_jump(job: JumpJob) -> dict:
     model, ik = fit.model, fit.ik
     from takeoff.kinematics.uncertainty import coordinate_sd, median_sd
 
-    sd = log.run("coordinate uncertainty", coordinate_sd, model, ik.q, points, names, weights, p.skeleton,
-                 fit.noise_cov)
+    # at the per-frame IK solution: what each frame's points determine, before the smoothing over the trial
+    sd = log.run("coordinate uncertainty", coordinate_sd, model, fit.per_frame.q, points, names, weights,
+                 p.skeleton, fit.noise_cov)
     sd_median = median_sd(sd, model)
     cutoff = cutoff_for(fit.per_frame.q)
     rel0 = first_release(model, fit.per_frame.q, cutoff)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from takeoff.kinematics.uncertainty import SD_CAP_RAD
+
 LOO_WARN_M = 0.05            # a control point reconstructed this far off when left out of the calibration
 SATURATED_ACTIVATION = 0.99  # an activation at least this high counts as full
 LISTED = 6                   # names listed in a warning before "and N more"
@@ -65,36 +67,31 @@ def calibration_warning(report: dict) -> str | None:
 SYNC_DISAGREE_FRAMES = 1.0   # the 3D refinement moved a camera's offset this far from the 2D method's
 
 
-def sync_text(offsets: dict[str, float], reference: str) -> str:
-    """The cameras' time offsets as one line: 'cam2 -0.38, cam3 +1.20 frames against cam1'."""
+def sync_text(offsets: dict[str, float], reference: str, first: dict[str, float] | None = None) -> str:
+    """The cameras' time offsets as one line: 'cam2 -0.38, cam3 +0.53 frames against cam1', and the cameras whose
+    offset the 3D refinement moved more than ``SYNC_DISAGREE_FRAMES`` from the 2D method's (``first``): the 2D
+    signal had locked onto the wrong motion, as cross-correlation does for a camera that sees little of it."""
     others = [f"{c} {o:+.2f}" for c, o in offsets.items() if c != reference]
-    return f"{', '.join(others) or 'no other camera'} frames against {reference}"
+    text = f"{', '.join(others) or 'no other camera'} frames against {reference}"
+    moved = [f"{c} from {first[c]:+.2f}" for c, o in offsets.items()
+             if first and c in first and abs(o - first[c]) > SYNC_DISAGREE_FRAMES]
+    return text + (f" (the 3D fit moved {_listed(moved)})" if moved else "")
 
 
 def sync_warning(offsets: dict[str, float], first: dict[str, float] | None, search_frames: float) -> str | None:
     """A warning for cameras whose offset the 3D refinement (``takeoff.sync.refine_offsets_by_reprojection``)
-    moved more than ``SYNC_DISAGREE_FRAMES`` from the 2D method's estimate ``first`` (the two disagree: one of
-    them locked onto the wrong motion), or left at the edge of its search, ``search_frames`` either side of it
-    (the best offset may lie beyond). offsets, first: camera -> frames; first None when not refined."""
+    left at the edge of its search, ``search_frames`` either side of the 2D method's estimate ``first``: the best
+    offset may lie beyond. (An offset it moved far from the 2D estimate but not to the edge is its purpose: it
+    recovers from a 2D signal locked onto the wrong motion; ``sync_text`` reports those.) offsets, first: camera
+    -> frames; first None when not refined."""
     if not first:
         return None
-    edge, moved = [], []
-    for cam, o in offsets.items():
-        d = o - first.get(cam, o)
-        if abs(d) >= search_frames - 0.05:
-            edge.append(f"{cam} {o:+.2f}")
-        elif abs(d) > SYNC_DISAGREE_FRAMES:
-            moved.append(f"{cam} {first[cam]:+.2f} -> {o:+.2f}")
-    parts = []
-    if edge:
-        parts.append(f"{_listed(edge)} frames at the edge of the 3D search ({search_frames:g} frames either side of "
-                     "the 2D estimate), so the true offset may lie beyond it")
-    if moved:
-        parts.append(f"the 2D estimate and the 3D consistency disagree for {_listed(moved)} frames")
-    if not parts:
+    edge = [f"{c} {o:+.2f}" for c, o in offsets.items() if abs(o - first.get(c, o)) >= search_frames - 0.05]
+    if not edge:
         return None
-    return (f"sync: {'; '.join(parts)}; check the cameras' timing (set processing.sync = 'fixed' with the offsets "
-            "if they are known)")
+    return (f"sync: {_listed(edge)} frames at the edge of the 3D search ({search_frames:g} frames either side of "
+            "the 2D estimate), so the true offset may lie beyond it; check the cameras' timing (set "
+            "processing.sync = 'fixed' with the offsets if they are known)")
 
 
 def saturated_muscles(activations) -> dict[str, int]:
@@ -119,14 +116,22 @@ UNDETERMINED_SD_DEG = 30.0   # a rotation whose frames' points allow a median SD
 
 def undetermined_warning(sd_median: dict[str, dict[str, float]]) -> str | None:
     """A warning naming the rotations the keypoints hardly determine: median SD per frame above
-    ``UNDETERMINED_SD_DEG`` (sd_median from ``takeoff.kinematics.uncertainty.median_sd``)."""
-    bad = sorted(((n, v) for n, v in sd_median.get("deg", {}).items() if v > UNDETERMINED_SD_DEG),
-                 key=lambda kv: -kv[1])
-    if not bad:
+    ``UNDETERMINED_SD_DEG`` (sd_median from ``takeoff.kinematics.uncertainty.median_sd``); those at the SD's cap
+    (180°: no keypoint moves them in most frames) are named as not observed."""
+    cap = np.degrees(SD_CAP_RAD) - 0.01
+    rot = sd_median.get("deg", {})
+    unseen = sorted(n for n, v in rot.items() if v >= cap)
+    bad = sorted(((n, v) for n, v in rot.items() if UNDETERMINED_SD_DEG < v < cap), key=lambda kv: -kv[1])
+    if not bad and not unseen:
         return None
-    listed = _listed([f"{n} {v:.0f}°" for n, v in bad])
-    return (f"kinematics: the keypoints hardly determine {len(bad)} coordinate(s) (median SD per frame: {listed}); "
-            "their curves come from the smoothing, the joint limits and the start pose, not from the data")
+    parts = []
+    if bad:
+        parts.append(f"hardly determine {len(bad)} coordinate(s) (median SD per frame: "
+                     f"{_listed([f'{n} {v:.0f}°' for n, v in bad])})")
+    if unseen:
+        parts.append(f"do not observe {_listed(unseen)} (no keypoint moves them)")
+    return (f"kinematics: the keypoints {' and '.join(parts)}; their curves come from the smoothing, the joint "
+            "limits and the start pose, not from the data")
 
 
 def gaps_warning(gaps) -> str | None:
