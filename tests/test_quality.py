@@ -109,5 +109,5 @@ def test_summary_and_cover_give_the_cameras_sync_offsets():
     r = replace(r, quality={**r.quality, "sync_offsets_frames": {"cam1": 0.0, "cam2": -0.384, "cam3": 0.21}})
     row = jump_summary(r)
     assert row["sync_offsets_frames"] == "cam1:+0.00 cam2:-0.38 cam3:+0.21"
-    assert _largest_offset(row["sync_offsets_frames"]) == "cam2 -0.38"
-    assert _largest_offset("") == "–"
+    assert _largest_offset(r.quality["sync_offsets_frames"]) == "cam2 -0.38"
+    assert _largest_offset({}) == "–" and _largest_offset(None) == "–"

@@ -93,13 +93,12 @@ def _fmt(v, digits=2):
     return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
 
 
-def _largest_offset(offsets: str) -> str:
-    """'cam2 -0.38' for the summary's 'cam1:+0.00 cam2:-0.38' (the camera furthest from the reference), '–' if
-    none."""
-    pairs = [item.rsplit(":", 1) for item in str(offsets or "").split() if ":" in item]
-    if not pairs:
+def _largest_offset(offsets: dict | None) -> str:
+    """'cam2 -0.38' for the camera furthest in time from the reference (offsets: camera -> frames, the result's
+    ``quality["sync_offsets_frames"]``), '–' if none."""
+    if not offsets:
         return "–"
-    cam, off = max(pairs, key=lambda p: abs(float(p[1])))
+    cam, off = max(offsets.items(), key=lambda kv: abs(float(kv[1])))
     return f"{cam} {float(off):+.2f}"
 
 
@@ -149,13 +148,13 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
                   "residual\nforce (N)\ntable / flight", "residual\nmoment (N·m)\ntable / flight",
                   "max\nreserve\n(N·m)", "gap-filled\npoints",
                   "status"]
-        body = [[r["jump"], r["frames"], r["cameras"], _largest_offset(r.get("sync_offsets_frames", "")),
+        body = [[r["jump"], r["frames"], r["cameras"], _largest_offset(res.quality.get("sync_offsets_frames")),
                  _fmt(r["reprojection_mean_px"], 1),
                  _fmt(100 * r["marker_rmse_mean_m"], 2),
                  f"{_fmt(r['residual_force_rms_N'], 1)} / {_fmt(r.get('residual_force_rms_flight_N'), 1)}",
                  f"{_fmt(r['residual_moment_rms_Nm'], 1)} / {_fmt(r.get('residual_moment_rms_flight_Nm'), 1)}",
                  _fmt(r["max_reserve_Nm"], 1), r["points_filled"],
-                 r["status"] + (", see warnings" if r.get("warnings") else "")] for r in rows]
+                 r["status"] + (", see warnings" if r.get("warnings") else "")] for r, res in zip(rows, results)]
         for f in failed or []:
             body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
