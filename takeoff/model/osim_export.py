@@ -507,6 +507,17 @@ def osim_only_coordinates(model, q: np.ndarray) -> tuple[list[str], np.ndarray, 
             np.array([e.rotational for e in extras], dtype=bool))
 
 
+def fold_coupled_forces(model, forces: dict) -> np.ndarray:
+    """Takeoff's generalized forces (..., nq) from OpenSim's per coordinate (name -> value or (n,) array, every
+    coordinate of ``model`` present): a coupled coordinate's force adds slope x its own to its independent
+    coordinate (virtual work; OpenSim's ID ignores the coupler constraints)."""
+    tau = np.stack([np.asarray(forces[c], dtype=float) for c in model.coordinate_names], axis=-1)
+    for dep, (ind, slope, _) in coupled_coordinates(model).items():
+        if dep in forces:
+            tau[..., model.coordinate_index(ind)] += slope * np.asarray(forces[dep], dtype=float)
+    return tau
+
+
 def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed: int = 0, gravity=None) -> dict:
     """Compare the exported ``osim_path`` with ``model`` (needs ``opensim``): at the default pose and ``n_poses``
     random poses within the ranges, every body origin (m) and rotation (rad) in ground, total mass (kg),
@@ -584,10 +595,7 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
         for n, val in values(qdd, False).items():
             udot.set(u_index[n], val)
         tau_os = osim.InverseDynamicsSolver(om).solve(state, udot)
-        per = {n: tau_os.get(u_index[n]) for n in coords}
-        tau = np.array([per[n] for n in names])
-        for d, (c, s, _) in coupled.items():
-            tau[names.index(c)] += s * per[d]
+        tau = fold_coupled_forces(model, {n: tau_os.get(u_index[n]) for n in coords})
         ref = inverse_dynamics(model, q[None], qd[None], qdd[None], gravity=g).generalized_forces.values[0]
         diff = np.abs(tau - ref)
         err["id_abs"] = max(err["id_abs"], float(diff.max()))

@@ -195,7 +195,7 @@ def opensim_to_takeoff(model, names, values) -> np.ndarray:
     """OpenSim ID columns (``<coord>_moment``/``_force`` of every .osim coordinate; values (n, k)) -> takeoff's
     generalized forces (n, nq): a coupled coordinate's force adds slope x its own to its independent coordinate
     (virtual work; OpenSim's ID ignores the coupler constraints)."""
-    from takeoff.model.osim_export import coupled_coordinates
+    from takeoff.model.osim_export import fold_coupled_forces
 
     col = {}
     for j, nm in enumerate(names):
@@ -205,11 +205,7 @@ def opensim_to_takeoff(model, names, values) -> np.ndarray:
     missing = [c for c in model.coordinate_names if c not in col]
     if missing:
         raise InputError(f"OpenSim's ID has no column for coordinates {missing[:5]}")
-    tau = np.column_stack([col[c] for c in model.coordinate_names])
-    for dep, (ind, slope, _) in coupled_coordinates(model).items():
-        if dep in col:
-            tau[:, model.coordinate_index(ind)] += slope * col[dep]
-    return tau
+    return fold_coupled_forces(model, col)
 
 
 def spline_derivatives(time: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
