@@ -37,6 +37,8 @@ from takeoff.errors import InputError
 from takeoff.keypoints import KeypointSeries
 
 HEELS = ("left_heel", "right_heel")
+COVERAGE_SLACK_FRAMES = 3   # xcorr: a camera whose keypoints cover more frames fewer than the best one's: a warning
+MIN_COVERED_FRAMES = 8      # xcorr: fewer frames with keypoints than this in a camera is an error
 METHODS = ("event", "xcorr", "fixed")
 # what to do when event sync cannot find the release, by where the sync was asked for: `takeoff process`
 # (session.toml) or `takeoff sync` (its options); ``event_offsets(advice=...)`` picks one
@@ -53,12 +55,14 @@ NO_EVENT_ADVICE = {
 @dataclass
 class SyncResult:
     """Offsets (frames) per camera, the reference camera, the method and its quality figures:
-    ``quality[cam]`` = peak correlation (xcorr) or the release frame found in that camera (event)."""
+    ``quality[cam]`` = peak correlation (xcorr) or the release frame found in that camera (event);
+    ``warnings``: what the user should know about the estimate (e.g. a camera whose keypoints cover fewer frames)."""
 
     offsets: dict[str, float]
     reference: str
     method: str
     quality: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
 
 def _check_fps(series: Mapping[str, KeypointSeries], tolerance: float = 1e-3) -> None:
@@ -107,12 +111,32 @@ def _fill_nan(y: np.ndarray) -> np.ndarray:
     return y
 
 
+def _lowpass_observed(y: np.ndarray, fps: float | None, cutoff_hz: float, order: int) -> np.ndarray:
+    """(n_frames,) y after a zero-lag Butterworth low-pass over the span from its first to its last finite
+    sample only (gaps inside bridged linearly for the filter); NaN outside that span. A track that ends (or
+    starts) early thus gives the same values as the shorter clip would: no constant is extrapolated into the
+    frames the camera did not see, and the filter's edge handling acts at the real end of the data."""
+    ok = np.isfinite(y)
+    out = np.full(len(y), np.nan)
+    if not ok.any():
+        return out
+    f0, f1 = int(np.argmax(ok)), len(y) - int(np.argmax(ok[::-1]))
+    yj = _fill_nan(y[f0:f1])
+    if fps and cutoff_hz < 0.5 * fps and len(yj) > 3 * (order + 1):
+        from scipy.signal import butter, filtfilt
+
+        b, a = butter(max(1, order // 2), cutoff_hz / (0.5 * fps))  # filtfilt doubles the order
+        yj = filtfilt(b, a, yj, padlen=min(3 * max(len(a), len(b)), len(yj) - 1))
+    out[f0:f1] = yj
+    return out
+
+
 def speed_signal(series: KeypointSeries, keypoints: list[str] | None = None, min_confidence: float = 0.4,
                  cutoff_hz: float = 6.0, fps: float | None = None, order: int = 4) -> np.ndarray:
     """(n_frames,) sum over keypoints of |vertical image speed| (px/frame), after a zero-lag Butterworth
-    low-pass of each keypoint's y (``cutoff_hz``; skipped when the frame rate is unknown or too low)."""
-    from scipy.signal import butter, filtfilt
-
+    low-pass of each keypoint's y (``cutoff_hz``; skipped when the frame rate is unknown or too low). Each
+    keypoint counts between its first and last confident frame (gaps inside bridged); NaN in frames that no
+    keypoint covers (a track that ends early is missing there, not still)."""
     names = list(series.names) if keypoints is None else list(keypoints)
     missing = [n for n in names if n not in series.names]
     if missing:
@@ -122,23 +146,31 @@ def speed_signal(series: KeypointSeries, keypoints: list[str] | None = None, min
     y[~(series.data[:, idx, 2] >= min_confidence)] = np.nan
     fps = fps or series.fps
     total = np.zeros(series.n_frames)
+    covered = np.zeros(series.n_frames, dtype=bool)
     for j in range(y.shape[1]):
         if np.isfinite(y[:, j]).sum() < max(4, series.n_frames // 4):
             continue
-        yj = _fill_nan(y[:, j])
-        if fps and cutoff_hz < 0.5 * fps and len(yj) > 3 * (order + 1):
-            b, a = butter(max(1, order // 2), cutoff_hz / (0.5 * fps))  # filtfilt doubles the order
-            yj = filtfilt(b, a, yj)
-        total += np.abs(np.gradient(yj))
+        v = np.abs(_gradient(_lowpass_observed(y[:, j], fps, cutoff_hz, order)))
+        covered |= np.isfinite(v)
+        total += np.where(np.isfinite(v), v, 0.0)
+    total[~covered] = np.nan
     return total
+
+
+def _gradient(y: np.ndarray) -> np.ndarray:
+    """np.gradient over the finite span of y (NaN outside it; one-sample spans give NaN)."""
+    out = np.full(len(y), np.nan)
+    ok = np.flatnonzero(np.isfinite(y))
+    if len(ok) >= 2:
+        out[ok[0]:ok[-1] + 1] = np.gradient(y[ok[0]:ok[-1] + 1])
+    return out
 
 
 def vertical_velocities(series: KeypointSeries, keypoints: list[str] | None = None, min_confidence: float = 0.4,
                         cutoff_hz: float = 6.0, fps: float | None = None, order: int = 4) -> np.ndarray:
     """(n_frames, n_keypoints) signed vertical image speed (px/frame) of each keypoint after a zero-lag
-    Butterworth low-pass of its y; NaN where the point was missing (gaps are bridged only for filtering)."""
-    from scipy.signal import butter, filtfilt
-
+    Butterworth low-pass of its y (over its observed span only); NaN where the point was missing (gaps are
+    bridged only for filtering)."""
     names = list(series.names) if keypoints is None else list(keypoints)
     idx = [series.names.index(n) for n in names]
     y = series.data[:, idx, 1].copy()
@@ -149,11 +181,7 @@ def vertical_velocities(series: KeypointSeries, keypoints: list[str] | None = No
         ok = np.isfinite(y[:, j])
         if ok.sum() < max(4, series.n_frames // 4):
             continue
-        yj = _fill_nan(y[:, j])
-        if fps and cutoff_hz < 0.5 * fps and len(yj) > 3 * (order + 1):
-            b, a = butter(max(1, order // 2), cutoff_hz / (0.5 * fps))
-            yj = filtfilt(b, a, yj)
-        v = np.gradient(yj)
+        v = _gradient(_lowpass_observed(y[:, j], fps, cutoff_hz, order))
         v[~ok] = np.nan
         out[:, j] = v
     return out
@@ -187,13 +215,51 @@ def _median_pearson_at_lags(ref: np.ndarray, other: np.ndarray, lags: np.ndarray
 
 
 def _pearson_at_lags(ref: np.ndarray, other: np.ndarray, lags: np.ndarray, min_overlap: int) -> np.ndarray:
-    """r[lag] = Pearson correlation of ref[f] and other[f + lag] over their overlap."""
+    """r[lag] = Pearson correlation of ref[f] and other[f + lag] over the frames both have (finite), NaN where
+    fewer than ``min_overlap``. ref, other: (n_frames,)."""
     r = np.full(len(lags), np.nan)
     for i, a, b in _overlaps(ref, other, lags, min_overlap):
-        if a.std() == 0 or b.std() == 0:
+        m = np.isfinite(a) & np.isfinite(b)    # only the frames both cameras observed
+        if m.sum() < min_overlap or a[m].std() == 0 or b[m].std() == 0:
             continue
-        r[i] = np.corrcoef(a, b)[0, 1]
+        r[i] = np.corrcoef(a[m], b[m])[0, 1]
     return r
+
+
+def _covered_frames(signal: np.ndarray) -> np.ndarray:
+    """(n_frames,) bool: the frames a camera's xcorr signal covers. signal: (n_frames,) or (n_frames, n_keypoints);
+    a frame counts when at least half of the keypoints that have any motion signal have it there."""
+    ok = np.isfinite(signal)
+    if ok.ndim == 1:
+        return ok
+    used = ok.any(axis=0)
+    if not used.any():
+        return np.zeros(len(signal), dtype=bool)
+    return ok[:, used].sum(axis=1) >= 0.5 * used.sum()
+
+
+def _coverage_text(covered: np.ndarray) -> str:
+    """'frames 0-88, 89 of 100' for a camera's covered frames (bool (n_frames,))."""
+    idx = np.flatnonzero(covered)
+    if not idx.size:
+        return f"no frame of {len(covered)}"
+    return f"frames {idx[0]}-{idx[-1]}, {idx.size} of {len(covered)}"
+
+
+def coverage_warnings(covered: Mapping[str, np.ndarray], slack: int = COVERAGE_SLACK_FRAMES) -> list[str]:
+    """One warning per camera whose keypoints cover more than ``slack`` frames fewer than the best-covered
+    camera's (a track that ends or starts early, or a long gap): its offset rests on fewer frames of motion.
+    covered: camera -> (n_frames,) bool (:func:`_covered_frames`)."""
+    counts = {c: int(v.sum()) for c, v in covered.items()}
+    best = max(counts, key=counts.get)
+    out = []
+    for cam, n in counts.items():
+        if counts[best] - n > slack:
+            out.append(f"sync: {cam}'s keypoints cover only {_coverage_text(covered[cam])}, "
+                       f"{counts[best] - n} fewer than {best}'s ({_coverage_text(covered[best])}): its offset rests "
+                       "on those frames alone and is less certain; check that its keypoints are complete (or give "
+                       "the offsets by hand: method fixed)")
+    return out
 
 
 def xcorr_offsets(series: Mapping[str, KeypointSeries], reference: str | None = None, max_lag: int | None = None,
@@ -212,7 +278,11 @@ def xcorr_offsets(series: Mapping[str, KeypointSeries], reference: str | None = 
     linked by pairs whose peak correlation is at least ``min_pair_correlation`` is fitted by weighted least
     squares (weight = correlation squared), so each offset rests on every good view rather than on the
     reference alone; any other camera is attached through its best-correlated pair.
-    ``combine="reference"``: direct estimates only (as Pose2Sim). ``quality[cam]``: the peak correlation with the reference camera."""
+    ``combine="reference"``: direct estimates only (as Pose2Sim). ``quality[cam]``: the peak correlation with the
+    reference camera. Every correlation uses only the frames both cameras observed (a track that ends early is
+    the same as a shorter clip); a camera whose keypoints cover more than ``COVERAGE_SLACK_FRAMES`` frames fewer
+    than another's gets a warning in ``warnings`` (its covered frames), one with fewer than ``MIN_COVERED_FRAMES``
+    an InputError."""
     _check_fps(series)
     ref = _reference(series, reference)
     if signal not in ("robust", "pose2sim"):
@@ -230,16 +300,27 @@ def xcorr_offsets(series: Mapping[str, KeypointSeries], reference: str | None = 
     else:
         signals = {cam: vertical_velocities(s, keypoints, min_confidence, cutoff_hz, fps)
                    for cam, s in series.items()}
+    covered = {cam: _covered_frames(v) for cam, v in signals.items()}
+    for cam, c in covered.items():
+        if c.sum() < MIN_COVERED_FRAMES:
+            raise InputError(f"camera {cam}: its keypoints cover {_coverage_text(c)} with enough confident points "
+                             f"to follow their motion; cross-correlation needs at least {MIN_COVERED_FRAMES} (check "
+                             "its keypoints, or give the offsets with --method fixed)", series[cam].source)
     n_min = min(len(v) for v in signals.values())
     max_lag = int(max_lag if max_lag is not None else max(1, n_min // 3))
     lags = np.arange(-max_lag, max_lag + 1)
     corr = _pearson_at_lags if signal == "pose2sim" else _median_pearson_at_lags
+    # the overlap every lag needs: a third of the frames the least-covered camera has (a track that ends early
+    # must not lower the bar below what a shorter clip would have, nor raise it beyond what it can give)
+    min_overlap = max(MIN_COVERED_FRAMES, min(n_min, min(int(c.sum()) for c in covered.values())) // 3)
 
     def pair(a: str, b: str) -> tuple[float, float]:
-        r = corr(signals[a], signals[b], lags, min_overlap=max(8, n_min // 3))
+        r = corr(signals[a], signals[b], lags, min_overlap=min_overlap)
         if not np.isfinite(r).any():
-            raise InputError(f"camera {b}: no usable keypoint motion to cross-correlate with {a} "
-                             "(too few confident points, or no movement)", series[b].source)
+            raise InputError(f"camera {b}: no usable keypoint motion to cross-correlate with {a} (too few confident "
+                             f"points, no movement, or too little overlap: {b} covers {_coverage_text(covered[b])}, "
+                             f"{a} {_coverage_text(covered[a])}; each lag needs {min_overlap} frames both "
+                             "observed)", series[b].source)
         i = int(np.nanargmax(r))
         frac = 0.0
         if 0 < i < len(r) - 1 and np.isfinite(r[i - 1]) and np.isfinite(r[i + 1]):
@@ -259,7 +340,7 @@ def xcorr_offsets(series: Mapping[str, KeypointSeries], reference: str | None = 
             for b in others[i + 1:]:
                 edges[(a, b)] = pair(a, b)
         offsets = _combine_pairs(cams, ref, edges, offsets, min_pair_correlation)
-    return SyncResult(offsets, ref, "xcorr", quality)
+    return SyncResult(offsets, ref, "xcorr", quality, coverage_warnings(covered))
 
 
 def _combine_pairs(cams: list[str], ref: str, edges: dict, star: dict[str, float], min_q: float) -> dict[str, float]:

@@ -123,6 +123,8 @@ def run_pose(args: argparse.Namespace) -> int:
 
 
 def run_sync(args: argparse.Namespace) -> int:
+    import sys
+
     from takeoff.errors import InputError
     from takeoff.fileio import check_outputs
     from takeoff.keypoints import load_keypoints, write_keypoints_csv
@@ -183,9 +185,12 @@ def run_sync(args: argparse.Namespace) -> int:
     if args.out:
         for cam, s in apply_offsets(series, result.offsets).items():
             write_keypoints_csv(Path(args.out) / f"{cam}.csv", s)
+    for w in result.warnings:   # e.g. a camera whose keypoints cover fewer frames than the others'
+        print(f"warning: {w}", file=sys.stderr, flush=True)
     if args.json:
         print(json.dumps({"method": result.method, "reference": result.reference, "fps": fps,
-                          "offsets_frames": result.offsets, "quality": result.quality}, indent=2))
+                          "offsets_frames": result.offsets, "quality": result.quality,
+                          "warnings": result.warnings}, indent=2))
     else:
         print(f"method {result.method} ({chosen}), reference {result.reference}, {fps:g} fps")
         label = {"xcorr": "peak correlation", "event": "release frame", "fixed": ""}[result.method]
