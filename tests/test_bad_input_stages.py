@@ -136,10 +136,11 @@ def test_id_grf_not_covering_the_motion(model, tmp_path, capsys):
     zero_early = _grf(tmp_path / "early.mot", time[:40], load_on=())
     assert cli.main(args + ["--grf", str(zero_early)]) == 0     # a flight-only window is legitimate: warned
     assert "no load on the mapped plates during the motion" in capsys.readouterr().err
-    part = _grf(tmp_path / "part.mot", time[:40])
-    assert cli.main(args + ["--grf", str(part)]) == 0
+    part = _grf(tmp_path / "part.mot", time[:40])    # loaded where it stops: zero beyond it would be wrong
+    assert cli.main(args + ["--grf", str(part)]) == 1
     err = capsys.readouterr().err
-    assert f"warning: {part}: the GRF spans 0-0.39 s, the motion 0-1 s" in err
+    assert str(part) in err and "covers only part of the motion: the GRF spans 0-0.39 s" in err
+    assert "carry 800 N at its end" in err
 
 
 def test_id_grf_map_plate_twice_or_zero(model, tmp_path, capsys):

@@ -139,28 +139,21 @@ def sides_to_bodies(mapping, model):
     return ",".join(out)
 
 
-def check_grf_span(t_grf, loads, time, mapping, path) -> None:
-    """InputError when the GRF file misses the motion or carries no load over it; warnings (stderr) when it
-    covers the motion only in part or a mapped plate is zero throughout."""
-    import numpy as np
+def check_grf_span(t_grf, loads, time, mapping, path, *, motion="the motion", model=None, q=None) -> None:
+    """InputError (naming both files) when the GRF file ``path`` does not cover the motion's frames; warnings
+    (stderr) when it carries no load over the motion, a mapped plate is zero throughout, or (with ``model`` and
+    ``q``) a loaded plate's centre of pressure is far from its foot (``grf_files.check_grf_for_motion``)."""
+    from takeoff.dynamics.grf_files import check_grf_for_motion, parse_grf_map
 
-    from takeoff.dynamics.grf_files import parse_grf_map
-    from takeoff.errors import InputError
+    plates = parse_grf_map(mapping)
+    labels = {body: f"plate {', '.join(k for k, b in plates.items() if b == body)} (--grf-map to {body})"
+              for body in loads}
+    for msg in check_grf_for_motion(t_grf, loads, time, path, motion, labels=labels, model=model, q=q):
+        _warn(path, msg)
 
-    spans = f"the GRF spans {t_grf[0]:g}-{t_grf[-1]:g} s, the motion {time[0]:g}-{time[-1]:g} s"
-    if t_grf[-1] < time[0] or t_grf[0] > time[-1]:
-        raise InputError(f"no overlap with the motion: {spans} (expected a GRF recorded with the motion)", path)
-    if t_grf[0] > time[0] + 1e-6 or t_grf[-1] < time[-1] - 1e-6:
-        print(f"warning: {path}: {spans}; outside the GRF the ground reaction is taken as zero", file=sys.stderr)
-    inside = (t_grf >= time[0] - 1e-6) & (t_grf <= time[-1] + 1e-6)
-    if not any(np.any(np.abs(np.nan_to_num(ld.force[inside])) > 1e-9) for ld in loads.values()):
-        print(f"warning: {path}: no load on the mapped plates during the motion ({spans}): inverse dynamics "
-              "as without GRF; right only for a motion spent in the air", file=sys.stderr)
-    for body, load in loads.items():
-        if not np.any(np.abs(np.nan_to_num(load.force)) > 1e-9):
-            plates = [k for k, b in parse_grf_map(mapping).items() if b == body]
-            print(f"warning: {path}: plate {', '.join(plates)} (--grf-map to {body}) is zero throughout",
-                  file=sys.stderr)
+
+def _warn(path, msg: str) -> None:
+    print(f"warning: {path}: {msg}", file=sys.stderr)
 
 
 def run_id(args) -> int:
@@ -198,7 +191,7 @@ def run_id(args) -> int:
     from takeoff.kinematics.cli import load_any_model
 
     model = load_any_model(args.model)
-    time, q = read_motion(args.motion, model)
+    time, q = read_motion(args.motion, model, warn=lambda msg: _warn(args.motion, msg))
     for flag, what, value in (("--upper-body-cutoff", "upper-body cutoff", args.upper_body_cutoff),
                               ("--upper-body-push-cutoff", "upper-body push cutoff", args.upper_body_push_cutoff)):
         if value is not None:
@@ -229,13 +222,14 @@ def run_id(args) -> int:
     measured = None
     if args.grf:
         args.grf_map = sides_to_bodies(args.grf_map, model)
-        t_grf, loads = read_grf_mot(args.grf, args.grf_map)
+        t_grf, loads = read_grf_mot(args.grf, args.grf_map, warn=lambda msg: _warn(args.grf, msg))
         for body in loads:
             if body not in model.body_names:
                 raise InputError(f"--grf-map body {body!r} is not a body of the model "
                                  f"({', '.join(model.body_names[:8])}...)", args.grf)
-        check_grf_span(t_grf, loads, time, args.grf_map, args.grf)
-        measured = resample_loads(t_grf, loads, time)
+        check_grf_span(t_grf, loads, time, args.grf_map, args.grf, motion=args.motion, model=model, q=q_f)
+        # within the check's tolerance past the GRF's ends, its edge values (not zero)
+        measured = resample_loads(t_grf, loads, np.clip(time, t_grf[0], t_grf[-1]))
     estimate = None
     if args.estimate_grf:
         from takeoff.dynamics.grf_estimation import detect_contact

@@ -72,11 +72,12 @@ def _find_plate(key: str, plates: dict, path) -> str:
                      f"columns like ground_force_{key}_vx/_px/_mx)", path)
 
 
-def read_grf_mot(path: str | Path, mapping: str | dict) -> tuple[np.ndarray, dict[str, FootLoad]]:
+def read_grf_mot(path: str | Path, mapping: str | dict, *, warn=None) -> tuple[np.ndarray, dict[str, FootLoad]]:
     """Read a GRF .mot: returns time (n,) s and body -> FootLoad (force N, point m, torque N·m; world frame).
 
     Every mapped plate must have complete force (_vx,_vy,_vz) and point (_px,_py,_pz) columns; a missing torque
     is zero. Two plates mapped to one body are summed (forces; moments taken about that body's first point).
+    ``warn`` (a callable taking one message) is told of the columns left out (``grf_column_warnings``).
     """
     path = Path(path)
     mapping = parse_grf_map(mapping)
@@ -110,7 +111,126 @@ def read_grf_mot(path: str | Path, mapping: str | dict) -> tuple[np.ndarray, dic
                                  moment=prev.moment + load.moment + np.cross(arm, load.force))
         else:
             out[body] = load
+    if warn is not None:
+        for msg in grf_column_warnings(table.names, table.values, set(used)):
+            warn(msg)
     return table.time.copy(), out
+
+
+ZERO_GRF_N = 1.0        # a total force below this (N) throughout: the GRF carries no load
+EDGE_LOADED_N = 20.0    # a GRF that stops short of the motion with more load than this (N) at its edge: an error
+LOADED_BW = 0.1         # a plate loaded with more than this share of body weight is under a foot...
+FAR_FROM_FOOT_M = 0.5   # ...so its centre of pressure lies within this of the foot body's origin (heel to toes)
+
+
+def grf_column_warnings(names, values: np.ndarray, used_prefixes) -> list[str]:
+    """Messages on the columns of a GRF table (``names``, ``values`` (n, len(names))) that a plate mapping leaves
+    out: plates not in ``used_prefixes`` that carry a load (above ZERO_GRF_N somewhere; a zero spare plate is
+    no news), and columns matching no plate's force/point/torque pattern."""
+    plates = plate_columns(names)
+    matched = {j for cols in plates.values() for axes in cols.values() for j in axes.values()}
+    dropped = []
+    for prefix, cols in plates.items():
+        if prefix in used_prefixes:
+            continue
+        force = [j for j in cols.get("v", {}).values()]
+        if not force:
+            dropped.append(f"{prefix} (no force columns)")
+            continue
+        peak = float(np.max(np.linalg.norm(np.nan_to_num(values[:, force]), axis=1), initial=0.0))
+        if peak > ZERO_GRF_N:
+            dropped.append(f"{prefix} (up to {peak:.0f} N)")
+    out = []
+    if dropped:
+        out.append(f"plate(s) {', '.join(dropped)} not in --grf-map: their load is left out (map them if the "
+                   "athlete stood on them)")
+    unknown = [n for j, n in enumerate(names) if j not in matched]
+    if unknown:
+        out.append(f"column(s) {', '.join(unknown[:10])}{'...' if len(unknown) > 10 else ''} match no plate's "
+                   "force/point/torque pattern (<plate>_vx/_px/_mx...): ignored")
+    return out
+
+
+def check_grf_for_motion(t_grf: np.ndarray, loads: dict[str, FootLoad], time: np.ndarray, grf_path, motion_path,
+                         *, labels: dict[str, str] | None = None, model=None, q: np.ndarray | None = None,
+                         bodies: dict[str, str] | None = None, hint: str = "") -> list[str]:
+    """Check that a GRF file (times ``t_grf`` (m,) s, ``loads`` key -> FootLoad at them) goes with the motion
+    analysed at ``time`` (n,) s; returns warning messages, raises InputError (naming both files) when the GRF
+    does not overlap the motion, or stops short of its first or last frame (by more than one GRF sample or half a
+    motion frame, whichever is larger) while loaded (above EDGE_LOADED_N) there; unloaded there (a flight), the
+    zero beyond it is right, and a warning says so.
+
+    Warnings: no load (total force below ZERO_GRF_N) during the whole motion; a key zero throughout the file;
+    with ``model`` and ``q`` (n, nq) at ``time``, a key whose centre of pressure, in frames where it carries
+    more than LOADED_BW of body weight, lies more than FAR_FROM_FOOT_M from its body's origin (``bodies``: key ->
+    body, default the key) in at least 3 frames and a tenth of them: the GRF of another trial, or another frame.
+    ``labels``: key -> how messages name it (default: the key)."""
+    t_grf, time = np.asarray(t_grf, dtype=float), np.asarray(time, dtype=float)
+    labels = labels or {}
+    dt_grf = float(np.median(np.diff(t_grf))) if len(t_grf) > 1 else 0.0
+    dt_mot = float(np.median(np.diff(time))) if len(time) > 1 else 0.0
+    tol = max(dt_grf, 0.5 * dt_mot) + 1e-9
+    spans = f"the GRF spans {t_grf[0]:g}-{t_grf[-1]:g} s, the motion {motion_path} {time[0]:g}-{time[-1]:g} s"
+    if t_grf[-1] < time[0] - tol or t_grf[0] > time[-1] + tol:
+        raise InputError(f"no overlap with the motion: {spans} (expected the GRF recorded with this motion)",
+                         grf_path)
+    total = sum((np.nan_to_num(ld.force) for ld in loads.values()), np.zeros((len(t_grf), 3)))
+    out = []
+    short = [(side, k) for side, k, missed in (("start", 0, t_grf[0] > time[0] + tol),
+                                                ("end", -1, t_grf[-1] < time[-1] - tol)) if missed]
+    for side, k in short:
+        edge = float(np.linalg.norm(total[k]))
+        if edge > EDGE_LOADED_N:      # loaded where it stops: zero beyond it would be a wrong load
+            raise InputError(f"the GRF covers only part of the motion: {spans}, and its plates carry {edge:.0f} N "
+                             f"at its {side} (expected the GRF recorded with this motion, covering all its loaded "
+                             f"frames within {tol:.3g} s{hint})", grf_path)
+    if short:
+        out.append(f"{spans}: outside the GRF its edge value is held, next to no load (its plates carry under "
+                   f"{EDGE_LOADED_N:g} N at its {' and '.join(side for side, _ in short)})")
+    at = np.clip(time, t_grf[0], t_grf[-1])
+
+    def on_motion(a):   # (m, 3) at t_grf -> (n, 3) at the motion's frames
+        a = np.nan_to_num(np.asarray(a, dtype=float))
+        return np.stack([np.interp(at, t_grf, a[:, k]) for k in range(3)], axis=1)
+
+    inside = (t_grf >= time[0] - tol) & (t_grf <= time[-1] + tol)
+    peak = max(float(np.max(np.linalg.norm(total[inside], axis=1), initial=0.0)),
+               float(np.max(np.linalg.norm(on_motion(total), axis=1), initial=0.0)))
+    if peak < ZERO_GRF_N:
+        out.append(f"no load on the mapped plates during the motion (total force below {ZERO_GRF_N:g} N; {spans}): "
+                   "inverse dynamics as without GRF; right only for a motion spent in the air (the GRF of another "
+                   "trial, a quiet standing or an empty plate?)")
+    else:
+        for key, load in loads.items():
+            if not np.any(np.linalg.norm(np.nan_to_num(load.force), axis=1) > ZERO_GRF_N):
+                out.append(f"{labels.get(key, key)} is zero throughout")
+    if model is None or q is None or peak < ZERO_GRF_N:
+        return out
+    from takeoff.model.evaluate import body_poses
+
+    loaded_n = LOADED_BW * float(getattr(model, "mass", 0.0) or 0.0) * 9.81 or 50.0
+    data = None
+    for key, load in loads.items():
+        body = (bodies or {}).get(key, key)
+        if body not in model.body_names:
+            continue
+        on = np.flatnonzero(np.linalg.norm(on_motion(load.force), axis=1) > loaded_n)
+        if len(on) < 3:
+            continue
+        on = on[np.linspace(0, len(on) - 1, min(len(on), 200)).astype(int)]    # at most 200 poses: cheap
+        data = model.create_data() if data is None else data
+        ib = list(model.body_names).index(body)
+        origin = np.stack([body_poses(model, q[i], data)[ib, :3, 3] for i in on])
+        dist = np.linalg.norm(on_motion(load.point)[on] - origin, axis=1)
+        far = dist > FAR_FROM_FOOT_M
+        if far.sum() >= 3 and far.sum() >= 0.1 * len(on):
+            out.append(f"{labels.get(key, key)} carries over {100 * LOADED_BW:.0f} % of body weight at "
+                       f"t = {time[on[0]]:.3f}-{time[on[-1]]:.3f} s, but in {int(far.sum())} of {len(on)} such "
+                       f"frames checked (first at t = {time[on[np.argmax(far)]]:.3f} s) its centre of pressure is "
+                       f"up to {dist.max():.2f} m from {body} in the motion {motion_path} (expected under that foot, "
+                       f"within {FAR_FROM_FOOT_M:g} m): the GRF of another trial, plates mapped to the wrong "
+                       "bodies, or another lab frame?")
+    return out
 
 
 UNLOADED_N = 1e-6   # a plate's force below this (N) carries no load: its point and torque are not needed

@@ -51,11 +51,35 @@ def _column_coordinate(name: str) -> str:
     return parts[-1] if parts else name
 
 
-def read_motion(path: str | Path, model) -> tuple[np.ndarray, np.ndarray]:
+def unknown_columns_message(names, model) -> str | None:
+    """A warning naming the columns of a motion table (``names``, time excluded) that are no coordinate of
+    ``model`` (plain or an OpenSim-4 ``.../value`` state path), nor one of its coupled coordinates that a ``.mot``
+    lists too (its dependent coordinates, the axis chains of an exported ``.osim``: ``write_model_motion``);
+    None when there is none. Other state paths (speeds, muscle states) are not coordinate columns."""
+    known = set(model.coordinate_names) | set(getattr(model, "dependent_coordinates", None) or {})
+    try:
+        from takeoff.model.osim_export import osim_only_coordinates
+
+        known |= set(osim_only_coordinates(model, np.zeros((1, len(model.coordinate_names))))[0])
+    except Exception:       # a model without an .osim export plan (a bare test model): its own names only
+        pass
+    extra = [n for n in names if not ("/" in n and not n.rstrip("/").endswith("/value"))
+             and _column_coordinate(n) not in known]
+    if not extra:
+        return None
+    return (f"column(s) {', '.join(extra[:10])}{'...' if len(extra) > 10 else ''} are not coordinates of the "
+            f"model {getattr(model, 'name', '') or '?'}: ignored (a motion of another model?)")
+
+
+def read_motion(path: str | Path, model, *, warn=None) -> tuple[np.ndarray, np.ndarray]:
     """Read a .mot/.sto coordinate file for ``model``: returns time (n,) s and q (n, nq) rad/m in
-    ``model.coordinate_names`` order. Raises InputError on missing coordinates or a non-motion table."""
+    ``model.coordinate_names`` order. Raises InputError on missing coordinates or a non-motion table.
+    ``warn`` (a callable taking one message) is told of columns that are no coordinate of the model
+    (``unknown_columns_message``): ignored, they may mean a motion of another model."""
     path = Path(path)
     table = read_storage(path)
+    if warn is not None and (msg := unknown_columns_message(table.names, model)):
+        warn(msg)
     coords = list(model.coordinate_names)
     index = {}
     for j, col in enumerate(table.names):

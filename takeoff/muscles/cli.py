@@ -64,13 +64,17 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_so)
 
 
-def read_motion(model, path, start, end):
+def read_motion(model, path, start, end, *, warn=None):
     """(time (n,) s, q (n, model.n_coordinates) rad / m) from a .mot, within [start, end]; locked
-    coordinates absent from the file are held at the model's default."""
+    coordinates absent from the file are held at the model's default. ``warn`` (a callable taking one message)
+    is told of columns that are no coordinate of the model (``takeoff.kinematics.motion.unknown_columns_message``)."""
     from takeoff.errors import InputError
+    from takeoff.kinematics.motion import unknown_columns_message
     from takeoff.opensim_files import read_storage
 
     table = read_storage(path)
+    if warn is not None and (msg := unknown_columns_message(table.names, model)):
+        warn(msg)
     keep = np.ones(table.time.shape[0], bool)
     if start is not None:
         keep &= table.time >= start - 1e-9
@@ -133,16 +137,19 @@ def parse_grf_map(text: str) -> dict[str, str]:
     return out
 
 
-def read_grf(path, mapping: dict[str, str], time: np.ndarray):
+def read_grf(path, mapping: dict[str, str], time: np.ndarray, *, motion=None, model=None, q=None, warn=None):
     """FootLoads per side or body (``mapping`` keys) from an OpenSim GRF .mot (ground frame), resampled at
-    ``time``; moments ``<p>_m[xyz]`` are taken as free moments (zero when the columns are absent)."""
+    ``time``; moments ``<p>_m[xyz]`` are taken as free moments (zero when the columns are absent). InputError
+    when the file does not cover ``time`` (``takeoff.dynamics.grf_files.check_grf_for_motion``, naming the
+    ``motion`` file); ``warn`` (a callable taking one message) is told of plates and columns left out, of a GRF
+    without load over the motion and (with ``model`` and ``q`` (n, nq) at ``time``) of loads far from the feet."""
+    from takeoff.dynamics.grf_files import check_grf_for_motion, grf_column_warnings
     from takeoff.errors import InputError
     from takeoff.opensim_files import read_storage
     from takeoff.results import FootLoad
 
     table = read_storage(path)
-    values = resample_table(table, time, path, "GRF")
-    out = {}
+    raw = {}
     for side, prefix in mapping.items():
         cols = {}
         for key in ("v", "p", "m"):
@@ -150,10 +157,28 @@ def read_grf(path, mapping: dict[str, str], time: np.ndarray):
             lacking = [n for n in names if n not in table.names]
             if lacking and key != "m":
                 raise InputError(f"GRF file lacks {', '.join(lacking)} (for {side} = {prefix})", path)
-            cols[key] = np.zeros((len(time), 3)) if lacking else \
-                np.column_stack([values[:, table.names.index(n)] for n in names])
-        out[side] = FootLoad(force=cols["v"], point=cols["p"], moment=cols["m"])
-    return out
+            cols[key] = np.zeros((len(table.time), 3)) if lacking else \
+                np.column_stack([table.column(n) for n in names])
+        raw[side] = FootLoad(force=cols["v"], point=cols["p"], moment=cols["m"])
+    bodies = {}
+    if model is not None:
+        from takeoff.dynamics.inverse_dynamics import foot_body
+
+        for side in raw:
+            try:
+                bodies[side] = side if side in model.body_names else foot_body(model, side)
+            except InputError:      # inverse dynamics names it; the check just skips it
+                pass
+    msgs = grf_column_warnings(table.names, table.values, set(mapping.values()))
+    msgs += check_grf_for_motion(table.time, raw, time, path, motion or "the motion", model=model, q=q,
+                                 bodies=bodies, labels={s: f"{s} = {p}" for s, p in mapping.items()},
+                                 hint="; or analyse part of the motion with --start/--end")
+    for msg in msgs if warn is not None else ():
+        warn(msg)
+    # np.interp holds the edge values within the check's tolerance past the GRF's ends
+    return {side: FootLoad(*(np.column_stack([np.interp(time, table.time, a[:, k]) for k in range(3)])
+                             for a in (ld.force, ld.point, ld.moment)))
+            for side, ld in raw.items()}
 
 
 def read_id_table(path, model, time):
@@ -183,6 +208,10 @@ def read_id_table(path, model, time):
     return tau
 
 
+def _warn(path, msg: str) -> None:
+    print(f"warning: {path}: {msg}", file=sys.stderr)
+
+
 def run_so(args) -> int:
     """Errors (TakeoffError) go to the CLI's main, which prints ``takeoff so: error: ...`` and returns 1."""
     return _run(args)
@@ -202,7 +231,8 @@ def _run(args) -> int:
         raise InputError(f"--filter-hz must not be negative (0: no filter); got {args.filter_hz:g}")
     model = load_model_arg(args.model, osim=False)
     model.require_muscles()
-    time, q = read_motion(model, args.motion, None, None)      # filter the whole motion, then keep the window
+    # filter the whole motion, then keep the window
+    time, q = read_motion(model, args.motion, None, None, warn=lambda msg: _warn(args.motion, msg))
     q_f, qd, qdd = derivatives(q, time, args.filter_hz if args.filter_hz > 0 else None)
     keep = np.ones(time.shape[0], bool)
     if args.start is not None:
@@ -222,7 +252,8 @@ def _run(args) -> int:
             from takeoff.dynamics.inverse_dynamics import inverse_dynamics
         except ImportError as exc:
             raise InputError(f"--grf needs takeoff.dynamics.inverse_dynamics, unavailable ({exc}); use --id") from None
-        grf = read_grf(args.grf, parse_grf_map(args.grf_map), time)
+        grf = read_grf(args.grf, parse_grf_map(args.grf_map), time, motion=args.motion, model=model, q=q_f,
+                       warn=lambda msg: _warn(args.grf, msg))
         tau = inverse_dynamics(model, q_f, qd, qdd, grf=grf).generalized_forces
     out = Path(args.out)
     for name in ("activations.sto", "forces.sto", "reserves.sto"):
