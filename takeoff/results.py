@@ -126,6 +126,9 @@ class JumpResult:
     settings: dict[str, Any] = field(default_factory=dict)   # what the run used (for the log's metadata)
     recorded_at: str | None = None            # ISO 8601 UTC wall-clock time of time 0 (None: not known)
     recorded_at_source: str = ""              # where recorded_at came from (session.toml, a video's container)
+    angular_momentum: np.ndarray | None = None  # (n, 3) kg·m²/s about the whole-body CoM (takeoff.dynamics.
+                                              # angular_momentum; -z is the forward rotation)
+    rotation_rate: np.ndarray | None = None   # (n, 3) rad/s, the whole body's average angular velocity
 
     @property
     def n_frames(self) -> int:

@@ -133,6 +133,35 @@ def test_mcap_images_are_the_frames_the_keypoints_came_from(tmp_path):
     assert shown == [round(3 + i + 1.4) for i in range(r.n_frames)]
 
 
+def test_mcap_notes_the_frames_a_shifted_video_does_not_show(tmp_path):
+    """A 40-frame video and 40 analysed frames, with cam1 shifted by +2.3 frames by the synchronisation: the
+    last 2 analysed frames are video frames 40 and 41, which it does not have. The log's ``takeoff_images``
+    metadata and the notes say so; cam2 (no video) is not named."""
+    from dataclasses import replace
+
+    from mcap.reader import make_reader
+
+    video = tmp_path / "cam.mp4"
+    _write_video(video)
+    r = example_result(n=40, video=str(video))
+    r = replace(r, cameras=[replace(r.cameras[0], frame_offset=2.3), replace(r.cameras[1], video=None)])
+    notes: list[str] = []
+    out = write_mcap(r, tmp_path / "jump.mcap", images=True, notes=notes)
+    assert notes == ["camera cam1: 38 of the 40 analysed frames have a video image in the log (its synchronisation "
+                     "shift of +2.30 frames puts the others outside its video)"]
+    with open(out, "rb") as fh:
+        reader = make_reader(fh)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        n_images = sum(1 for _, ch, _ in reader.iter_messages(topics=["/camera/cam1/image"]))
+    assert n_images == 38
+    assert meta["takeoff_images"] == {"cam1": notes[0]}
+    # unshifted, every frame has its image: no note
+    notes.clear()
+    write_mcap(replace(r, cameras=[replace(r.cameras[0], frame_offset=0.0)] + r.cameras[1:]),
+               tmp_path / "all.mcap", images=True, notes=notes)
+    assert notes == []
+
+
 def test_csv_tables_load_with_pandas(tmp_path):
     r = example_result()
     df = pd.read_csv(write_jump_csv(r, tmp_path / "j.csv"))

@@ -36,6 +36,9 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0
     assert abs(e["release_frame_error"]) <= 1
+    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.80, at take-off +0.29 of 23.9
+    assert e["angular_momentum_kgm2_s"] < 2.0
+    assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 1.5
 
 
 def test_no_joint_moment_or_reserve_spikes_around_the_release(validation):

@@ -62,3 +62,34 @@ def takeoff_velocity(r: JumpResult) -> dict[str, float]:
     v = np.asarray(own, dtype=float) if own is not None else r.com_velocity[rel]
     return {"speed_m_s": float(np.linalg.norm(v)), "along_m_s": float(v[0]), "normal_m_s": float(v[1]),
             "angle_deg": float(np.degrees(np.arctan2(v[1], v[0])))}
+
+
+
+FLIGHT_WINDOW_S = 0.10   # s after release over which the take-off's angular momentum is taken
+
+
+def flight_window(r: JumpResult, window_s: float = FLIGHT_WINDOW_S) -> np.ndarray:
+    """Frame indices of the first ``window_s`` of the flight (after the release frame); empty without a release or
+    flight frames."""
+    if r.release_index is None:
+        return np.zeros(0, dtype=int)
+    k = np.arange(r.release_index + 1, r.n_frames)
+    return k[r.time[k] - r.time[r.release_index] <= window_s + 1e-9]
+
+
+def takeoff_rotation(r: JumpResult) -> dict[str, float]:
+    """What the jumper rotates with into the flight: the forward angular momentum about the CoM (kg·m²/s, -H_z:
+    head towards the skis; takeoff.dynamics.angular_momentum), the same per body mass and height squared (1/s) and
+    the whole body's forward rotation rate (deg/s). The median over the first 0.1 s of the flight, where (but for
+    the air's small moment) H is conserved and no low-pass edge at release smears it; the release frame (the last
+    frame without a release) where the clip shows under two flight frames. ``frames``: how many frames it rests
+    on. NaN for a result saved without them."""
+    nan = float("nan")
+    if r.angular_momentum is None or r.rotation_rate is None:
+        return {"forward_kgm2_s": nan, "forward_rate_deg_s": nan, "forward_per_mh2_1_s": nan, "frames": 0}
+    k = flight_window(r)
+    if len(k) < 2:
+        k = np.array([r.release_index if r.release_index is not None else r.n_frames - 1])
+    h = -float(np.nanmedian(r.angular_momentum[k, 2]))
+    return {"forward_kgm2_s": h, "forward_rate_deg_s": -float(np.degrees(np.nanmedian(r.rotation_rate[k, 2]))),
+            "forward_per_mh2_1_s": h / (r.athlete.mass_kg * r.athlete.height_m ** 2), "frames": int(len(k))}

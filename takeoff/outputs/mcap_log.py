@@ -12,7 +12,7 @@ log-time order):
                                  aerodynamic arrows per body part, the table surface
 - ``/tf``                        foxglove.FrameTransforms: ``table`` -> every model body, ``table`` -> cameras
 - ``/plot/<group>``              JSON time series (joint angles, GRF, joint moments, aerodynamics,
-                                 activations, residuals) with fields named ``<name>_<unit>``
+                                 activations, residuals, angular momentum) with fields named ``<name>_<unit>``
 Metadata record ``takeoff``: athlete, jump, session, software version, settings, the recording time and its
 source (``recorded_at``, ``time_origin``).
 Frame: the table frame ``table`` (X along the table, Y up from its surface, Z right).
@@ -114,6 +114,12 @@ def _series_groups(r: JumpResult) -> dict[str, dict[str, np.ndarray]]:
     g["aerodynamics"] = aero
     g["residuals"] = {f"{n}_{u.replace('·', '')}": r.residuals.values[:, i]
                       for i, (n, u) in enumerate(zip(r.residuals.names, r.residuals.units))}
+    if r.angular_momentum is not None:
+        # about the CoM, table frame; forward = -z (head towards the skis)
+        spin = {f"{ax}_kgm2_s": r.angular_momentum[:, k] for k, ax in enumerate("xyz")}
+        spin["forward_kgm2_s"] = -r.angular_momentum[:, 2]
+        spin["forward_rotation_rate_deg_s"] = -np.degrees(r.rotation_rate[:, 2])
+        g["angular_momentum"] = spin
     err = np.where(np.isfinite(r.reprojection_error), r.reprojection_error, 0.0)
     count = np.isfinite(r.reprojection_error).sum(axis=1)
     g["quality"] = {"marker_rmse_m": r.marker_error,
@@ -170,10 +176,23 @@ def _image_frames(video: str, targets: np.ndarray, scale: float):
         cap.release()
 
 
+def image_note(camera: str, shown: int, n_frames: int, offset: float) -> str | None:
+    """What to tell of a camera's video frames in the log when fewer than the analysed frames have one (None
+    when all have): the analysed frames its synchronisation shift moves outside its video, or an unreadable end."""
+    if shown >= n_frames:
+        return None
+    why = (f"its synchronisation shift of {offset:+.2f} frames puts the others outside its video"
+           if abs(offset) >= 0.5 else "the others could not be read from its video")
+    return f"camera {camera}: {shown} of the {n_frames} analysed frames have a video image in the log ({why})"
+
+
 def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_scale: float = 0.5,
-               table_length_m: float | None = None, table_width_m: float = 3.0) -> Path:
+               table_length_m: float | None = None, table_width_m: float = 3.0,
+               notes: list[str] | None = None) -> Path:
     """Write the jump's MCAP log to ``path`` atomically; ``images`` adds downscaled video frames. The table is
-    drawn ``table_length_m`` long (default: the session's, from the result's settings, else 6.45 m)."""
+    drawn ``table_length_m`` long (default: the session's, from the result's settings, else 6.45 m). ``notes``:
+    a list to which a line is appended for each camera whose video shows fewer than the analysed frames (also
+    in the log's ``takeoff_images`` metadata)."""
     from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
     from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
     from foxglove_schemas_protobuf.Color_pb2 import Color
@@ -278,6 +297,7 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                     videos[cam.name] = _image_frames(cam.video, video_frame_indices(r.time, r.fps, cam.frame_offset),
                                                      image_scale)
         pending = {name: next(it, None) for name, it in videos.items()}
+        shown = {name: 0 for name in videos}
         base_ns = start_ns(r.recorded_at)
         to_release = ([None] * r.n_frames if r.release_index is None
                       else [float(t - r.time[r.release_index]) for t in r.time])
@@ -373,6 +393,14 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                     img = CompressedImage(frame_id=f"camera_{cam.name}", format="jpeg", data=jpeg)
                     _stamp(img.timestamp, ns)
                     put(f"/camera/{cam.name}/image", img, ns, i)
+                    shown[cam.name] += 1
                     pending[cam.name] = next(videos[cam.name], None)
+        if videos:
+            offsets = {cam.name: cam.frame_offset for cam in r.cameras}
+            found = {c: image_note(c, k, r.n_frames, offsets[c]) for c, k in shown.items()}
+            w.add_metadata("takeoff_images", {c: (found[c] or f"{k} of the {r.n_frames} analysed frames")
+                                              for c, k in shown.items()})
+            if notes is not None:
+                notes += [v for v in found.values() if v]
         w.finish()
     return path

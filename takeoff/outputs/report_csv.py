@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from takeoff.fileio import atomic_write_text
-from takeoff.outputs.figures import drag_lift_side, force_area, takeoff_velocity
+from takeoff.outputs.figures import drag_lift_side, force_area, takeoff_rotation, takeoff_velocity
 from takeoff.results import JumpResult
 
 AXES = ("along", "normal", "lateral")
@@ -57,6 +57,11 @@ def jump_timeseries(r: JumpResult) -> pd.DataFrame:
         cols[f"grf_total_{ax}_N"] = grf[:, k]
     cols["grf_total_normal_BW"] = grf[:, 1] / bw
     cols["com_vx_m_s"], cols["com_vy_m_s"], cols["com_vz_m_s"] = r.com_velocity.T
+    if r.angular_momentum is not None:
+        # about the CoM (table frame: x along, y normal, z to the right; -z is the forward rotation)
+        for k, ax in enumerate("xyz"):
+            cols[f"angular_momentum_{ax}_kgm2_s"] = r.angular_momentum[:, k]
+        cols["forward_rotation_rate_deg_s"] = -np.degrees(r.rotation_rate[:, 2])
     aero = total_aero_force(r)
     # drag, lift, side: the air flow's axes (takeoff.outputs.figures); along, normal, lateral: the table's
     wind = drag_lift_side(r, aero)
@@ -114,6 +119,7 @@ def jump_summary(r: JumpResult) -> dict:
     rel = r.release_index if r.release_index is not None else r.n_frames - 1
     q = r.quality
     v = takeoff_velocity(r)
+    spin = takeoff_rotation(r)
     wind_all = drag_lift_side(r, aero)
     wind, drag_area = wind_all[rel], force_area(r, wind_all[:, 0])[rel]
     with np.errstate(all="ignore"):
@@ -135,6 +141,10 @@ def jump_summary(r: JumpResult) -> dict:
             "takeoff_speed_m_s": v["speed_m_s"],                  # the CoM's, at release
             "takeoff_velocity_normal_m_s": v["normal_m_s"],      # normal to the table: the push's outcome
             "takeoff_angle_deg": v["angle_deg"],                 # the CoM's path above the table
+            # about the CoM, the first 0.1 s of the flight: what the jumper rotates with (+: head towards the skis)
+            "takeoff_forward_angular_momentum_kgm2_s": spin["forward_kgm2_s"],
+            "takeoff_forward_angular_momentum_per_mh2_1_s": spin["forward_per_mh2_1_s"],
+            "takeoff_forward_rotation_rate_deg_s": spin["forward_rate_deg_s"],
             "air_speed_at_release_m_s": float(r.speed[rel]),
             "peak_grf_normal_BW": float(np.nanmax(grf[:, 1]) / bw),
             "mean_grf_normal_BW": float(np.nanmean(grf[: rel + 1, 1]) / bw),

@@ -284,24 +284,28 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         # --- peaks
         fig = plt.figure(figsize=A4_LANDSCAPE)
         fig.text(0.05, 0.92, "Take-off and peak values", fontsize=16, weight="bold")
-        ax = fig.add_axes((0.05, 0.3, 0.9, 0.55))
+        ax = fig.add_axes((0.02, 0.2, 0.96, 0.58))
         header = ["jump", "take-off\nspeed\n(m/s)", "velocity\nnormal to\ntable (m/s)", "take-off\nangle\n(deg)",
                   "peak GRF\nnormal\n(BW)", "mean GRF\nnormal\n(BW)", "drag at\nrelease\n(N)",
                   "drag area\nat release\n(m²)", "lift at\nrelease\n(N)",
+                  "forward\nangular\nmomentum\n(kg·m²/s)", "forward\nrotation\nrate\n(deg/s)",
                   "peak hip\nextension\nR / L\n(N·m/kg)", "peak knee\nextension\nR / L\n(N·m/kg)",
                   "peak ankle\nplantar-\nflexion R / L\n(N·m/kg)", "peak ankle\ndorsi-\nflexion R / L\n(N·m/kg)"]
         body = [[r["jump"], _fmt(r["takeoff_speed_m_s"]), _fmt(r["takeoff_velocity_normal_m_s"]),
                  _fmt(r["takeoff_angle_deg"], 1), _fmt(r["peak_grf_normal_BW"]), _fmt(r["mean_grf_normal_BW"]),
                  _fmt(r["aero_drag_at_release_N"], 1), _fmt(r["drag_area_at_release_m2"], 3),
-                 _fmt(r["aero_lift_at_release_N"], 1),
+                 _fmt(r["aero_lift_at_release_N"], 1), _fmt(r["takeoff_forward_angular_momentum_kgm2_s"], 1),
+                 _fmt(r["takeoff_forward_rotation_rate_deg_s"], 0),
                  *(f"{_fmt(r.get(f'peak_{a}_r_moment_Nm_per_kg'))} / {_fmt(r.get(f'peak_{a}_l_moment_Nm_per_kg'))}"
                    for a in ("hip_extension", "knee_extension", "ankle_plantarflexion", "ankle_dorsiflexion"))]
                 for r in rows]
-        _table(ax, header, body, fontsize=8, col_widths=[0.04] + [0.066] * 8 + [0.09] * 4)
+        _table(ax, header, body, fontsize=8, col_widths=[0.035] + [0.063] * 10 + [0.085] * 4)
         fig.text(0.05, 0.895, textwrap.fill(
             "At release: the CoM's speed, its velocity normal to the table (what the push adds) and the angle of its "
             "path above the table; drag along the air flow, drag area = drag / (½ρw²), lift perpendicular to the "
-            "flow. Joint moments: the largest on the table (up to release) in each direction named, right / left, "
+            "flow. Angular momentum about the CoM the jumper takes into the flight (its first 0.1 s), forward (head "
+            "towards the skis) positive, and the rate the whole body rotates with. Joint moments: the "
+            "largest on the table (up to release) in each direction named, right / left, "
             "per kg of body mass (in the in-run's crouch the ski boot's forward-lean support supplies part of the "
             "dorsiflexion moment; the model has no boot, so it is the joint's).",
             170), fontsize=8, va="top")

@@ -121,4 +121,5 @@ def load_result(path: str | Path) -> JumpResult:
         generalized_forces=named("generalized_forces"),
         torque_contributions={c: named(f"torque_contributions.{c}") for c in meta["torque_coordinates"]},
         quality=meta.get("quality", {}), settings=meta.get("settings", {}),
-        recorded_at=meta.get("recorded_at"), recorded_at_source=meta.get("recorded_at_source", ""))
+        recorded_at=meta.get("recorded_at"), recorded_at_source=meta.get("recorded_at_source", ""),
+        angular_momentum=arrays.get("angular_momentum"), rotation_rate=arrays.get("rotation_rate"))

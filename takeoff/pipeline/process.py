@@ -420,6 +420,9 @@ def process_jump(job: JumpJob) -> dict:
         print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
         input_warnings.append(w)
     synced, sync_report = log.run("sync", stage_sync, session, jump, series, cameras)
+    for w in sync_report.warnings:     # e.g. a camera whose keypoints end early (the 2D estimate's frames)
+        print(f"[{jump.key}] warning: {w}", file=sys.stderr, flush=True)
+        input_warnings.append(w)
     if not job.quiet:
         first = sync_report.quality.get("first_estimate_frames")
         print(f"[{jump.key}] sync: {qc.sync_text(sync_report.offsets, sync_report.reference, first)} "
@@ -528,6 +531,10 @@ def process_jump(job: JumpJob) -> dict:
     loads, angles, com_pos, com_vel = aerodynamic_loads(model, q, qd, db, spec.height_m, density, h.wind_m_s)
     est = log.run("GRF + inverse dynamics", estimate_grf, model, q, qd, qdd, t, "iterative", table, h.friction,
                   contact, list(loads.parts.values()))
+    from takeoff.dynamics.angular_momentum import centroidal_angular_momentum
+
+    # the athlete with the skis' and boots' point masses: the system that rotates in the flight
+    spin = log.run("angular momentum", centroidal_angular_momentum, model, q, qd)
     so = None
     if model.muscles is not None:
         so = log.run("static optimisation", lambda: cache.run(
@@ -616,6 +623,7 @@ def process_jump(job: JumpJob) -> dict:
         reserves=so.reserves if so is not None else None,
         actuators=so.actuators if so is not None and so.actuators is not None and so.actuators.names else None,
         torque_contributions=so.torque_contributions if so is not None else {}, quality=quality,
+        angular_momentum=spin.momentum, rotation_rate=spin.rate,
         settings={"skeleton": p.skeleton, "sync": p.sync, "min_confidence": p.min_confidence,
                   "max_reprojection_px": p.max_reprojection_px, "filter_cutoff_hz": cutoff,
                   "table_inclination_deg": float(np.degrees(h.table_inclination_rad)), "friction": h.friction,
@@ -623,9 +631,9 @@ def process_jump(job: JumpJob) -> dict:
                   "wind_m_s": [float(w) for w in h.wind_m_s], "table_length_m": float(h.table_length_m),
                   "lumbar_flexion_gain": lumbar_flexion_gain(model)},
         recorded_at=recorded_at, recorded_at_source=recorded_source)
-    def progress(what: str) -> None:   # the outputs take seconds (the MCAP's video frames): say what is written
+    def progress(what: str, end: str = " ...") -> None:   # the outputs take seconds (the MCAP's video frames)
         if not job.quiet:
-            print(f"[{jump.key}] outputs: {what} ...", file=sys.stderr, flush=True)
+            print(f"[{jump.key}] outputs: {what}{end}", file=sys.stderr, flush=True)
 
     log.run("outputs", write_jump_outputs, result, model, jump_dir / jump.key, ik, job.images, progress)
     from takeoff.outputs.report_csv import jump_summary
@@ -659,7 +667,7 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool, progress=Non
     stem.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{stem.name}.", suffix=".tmp", dir=stem.parent))
     try:
-        _write_jump_files(result, model, staging / stem.name, ik, images, progress or (lambda what: None))
+        _write_jump_files(result, model, staging / stem.name, ik, images, progress or (lambda what, end="": None))
         written = {p.name for p in staging.iterdir()}
         for old in jump_output_files(stem.parent, stem.name):
             if old.name not in written:
@@ -723,4 +731,7 @@ def _write_jump_files(result, model, stem: Path, ik, images: bool, progress) -> 
     export_osim(model, stem.with_name(stem.name + "_model.osim"), gravity=gravity,
                 keypoint_skeleton=result.settings.get("skeleton"))
     progress("the MCAP log" + (" with the video frames" if images else ""))
-    write_mcap(result, stem.with_suffix(".mcap"), images=images)
+    notes: list[str] = []
+    write_mcap(result, stem.with_suffix(".mcap"), images=images, notes=notes)
+    for note in notes:
+        progress(f"note: {note}", "")

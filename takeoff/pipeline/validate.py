@@ -42,7 +42,25 @@ def _subset(result, keep: np.ndarray):
                    aero={k: replace(v, force=v.force[keep], point=v.point[keep], moment=v.moment[keep])
                          for k, v in result.aero.items()},
                    joint_moments=na(result.joint_moments), activations=na(result.activations),
+                   angular_momentum=None if result.angular_momentum is None else result.angular_momentum[keep],
                    release_index=None if result.release_index is None else result.release_index)
+
+
+def _angular_momentum_errors(result, truth: dict, contact: np.ndarray) -> dict:
+    """Forward angular momentum errors (kg m^2/s) on the table (RMS) and at take-off (result - truth); the truth
+    indexed by the result's frames."""
+    from takeoff.outputs.figures import FLIGHT_WINDOW_S, takeoff_rotation
+
+    if "angular_momentum" not in truth or result.angular_momentum is None:
+        return {"angular_momentum_kgm2_s": float("nan"), "takeoff_angular_momentum_error_kgm2_s": float("nan")}
+    n = len(contact)
+    h_true = truth["angular_momentum"][:n, 2]
+    on = np.flatnonzero(contact)
+    after = truth["time"][:n] - truth["time"][on[-1]] if on.size else np.full(n, np.nan)
+    flight = (after > 1e-9) & (after <= FLIGHT_WINDOW_S + 1e-9)
+    true_takeoff = -float(np.median(h_true[flight])) if flight.sum() >= 2 else float("nan")
+    return {"angular_momentum_kgm2_s": _rms((h_true - result.angular_momentum[:n, 2])[contact]),
+            "takeoff_angular_momentum_error_kgm2_s": takeoff_rotation(result)["forward_kgm2_s"] - true_takeoff}
 
 
 def jump_errors(result, truth: dict) -> dict:
@@ -87,6 +105,9 @@ def jump_errors(result, truth: dict) -> dict:
         "joint_moments_nm_per_kg": _rms(np.concatenate(list(mom.values()))) if mom else float("nan"),
         "joint_moments_nm_per_kg_per_coordinate": {k: _rms(v) for k, v in mom.items()},
         "aero_force_n": _rms(np.linalg.norm(aero - truth["aero_total"][:n], axis=1)),
+        # the forward (head towards the skis) angular momentum about the CoM, kg m^2/s: RMS on the table, and the
+        # take-off's (the first 0.1 s of the flight, takeoff.outputs.figures.takeoff_rotation)
+        **_angular_momentum_errors(result, truth, contact),
         "release_frame_error": (None if result.release_index is None
                                 else int(frames[result.release_index]) - int(truth["release_index"])),
     }

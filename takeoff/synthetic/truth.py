@@ -46,6 +46,7 @@ def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoin
     import aero_db
 
     from takeoff.dynamics import TableFrame, estimate_grf
+    from takeoff.dynamics.angular_momentum import centroidal_angular_momentum
     from takeoff.pipeline.aero_stage import aerodynamic_loads
 
     db = db or aero_db.default_database()
@@ -80,6 +81,7 @@ def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoin
         "residual_moment": id_result.pelvis_residual_moment,
         "mass": np.array(model.mass), "height": np.array(athlete.height_m),
         "speed": np.linalg.norm(v, axis=1),
+        "angular_momentum": centroidal_angular_momentum(model, q, qd).momentum,   # (n, 3) about the CoM
     }
     try:
         from takeoff.muscles.from_model import static_optimisation  # noqa: F401
