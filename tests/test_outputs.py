@@ -184,7 +184,7 @@ def test_pdf_pages_are_not_empty(tmp_path):
                                failed=[{"jump": "J3", "stage": "triangulation", "error": "cam2 missing"}])
     subprocess.run(["pdftoppm", "-r", "40", "-png", str(pdf), str(tmp_path / "page")], check=True)
     pages = sorted(tmp_path.glob("page*.png"))
-    assert len(pages) == 7
+    assert len(pages) == 8
     for p in pages:
         img = np.asarray(Image.open(p).convert("L"), dtype=float)
         assert (img < 200).mean() > 0.005, f"{p.name} looks empty"

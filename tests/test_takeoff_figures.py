@@ -92,3 +92,62 @@ def test_both_skis_leave_the_table_together():
     on = on_the_table_until_release(detected)
     assert on[:6].all() and not on[6:].any()
     assert not on_the_table_until_release(np.zeros((4, 2), bool)).any()
+
+
+def _push(n=121, fps=120.0, release=96, peak_at=90):
+    """Posture curves of a push: the knee extends from 80 to 170 deg along a smooth step (logistic, steepest at
+    frame ``peak_at``), hip and ankle opening along with it; the CoM moves at 24 m/s along the table."""
+    t = np.arange(n) / fps
+    s = 1.0 / (1.0 + np.exp(-(np.arange(n) - peak_at) / 6.0))
+    knee = np.radians(80 + 90 * s)
+    posture = {"knee": knee, "trunk_thigh": np.radians(60 + 100 * s), "ankle": np.radians(60 + 20 * s)}
+    return t, posture, 24.0 * t, release
+
+
+def test_kinematic_figures_of_a_known_push():
+    from takeoff.outputs.figures import kinematic_figures
+
+    t, posture, x, rel = _push()
+    k = kinematic_figures(t, posture, x, rel, trunk_deg=np.full(len(t), 35.0))
+    fps = 120.0
+    # the logistic's steepest slope: 90 deg * fps / (4 * 6 frames); np.gradient's central difference of it
+    knee = np.degrees(posture["knee"])
+    assert k["peak_knee_velocity_deg_s"] == pytest.approx(np.gradient(knee, t)[90], rel=1e-12)
+    assert k["peak_knee_velocity_deg_s"] == pytest.approx(90 * fps / 24, rel=0.01)
+    assert k["peak_knee_velocity_time_to_release_s"] == pytest.approx(-6 / fps)
+    assert k["peak_knee_velocity_distance_to_edge_m"] == pytest.approx(-24.0 * 6 / fps)
+    assert k["release_knee_deg"] == pytest.approx(knee[rel])
+    assert k["release_hip_deg"] == pytest.approx(np.degrees(posture["trunk_thigh"][rel]))
+    assert k["release_ankle_deg"] == pytest.approx(np.degrees(posture["ankle"][rel]))
+    assert k["release_trunk_deg"] == 35.0
+    assert k["crouch_knee_deg"] == pytest.approx(knee[0])
+    # under 10 % of the peak rate: the logistic's s (1 - s) < 0.025, s < 0.0257, 6 ln((1 - s) / s) = 21.8 frames
+    # before the peak: frame 68, 28 frames before release
+    assert k["push_s"] == pytest.approx(28 / fps, abs=1e-9)
+
+
+def test_a_late_take_off_peaks_after_release_and_no_release_leaves_timing_blank():
+    from takeoff.outputs.figures import kinematic_figures
+
+    t, posture, x, _ = _push(peak_at=100)          # the legs still speeding up 4 frames after the edge
+    late = kinematic_figures(t, posture, x, 96)
+    assert late["peak_knee_velocity_time_to_release_s"] == pytest.approx(4 / 120.0)
+    assert late["peak_knee_velocity_distance_to_edge_m"] > 0
+    t, posture, x, _ = _push(peak_at=118)          # beyond the first 0.1 s of flight: the window's last frame
+    very_late = kinematic_figures(t, posture, x, 96)
+    assert very_late["peak_knee_velocity_time_to_release_s"] == pytest.approx(12 / 120.0)
+    none = kinematic_figures(t, posture, x, None)
+    assert np.isnan(none["peak_knee_velocity_time_to_release_s"]) and np.isnan(none["push_s"])
+    assert none["release_knee_deg"] == pytest.approx(np.degrees(posture["knee"][-1]))
+
+
+def test_the_summary_carries_the_kinematic_figures():
+    r = example_result(n=40)
+    row = jump_summary(r)
+    for key in ("crouch_knee_angle_deg", "release_knee_angle_deg", "release_hip_angle_deg", "release_ankle_angle_deg",
+                "release_trunk_angle_deg", "peak_knee_extension_velocity_deg_s",
+                "peak_knee_extension_velocity_time_to_release_s", "peak_knee_extension_velocity_distance_to_edge_m",
+                "push_duration_s", "filter_cutoff_hz"):
+        assert key in row
+    rel = r.release_index
+    assert row["release_knee_angle_deg"] == pytest.approx(np.degrees(r.posture_angles["knee"][rel]))

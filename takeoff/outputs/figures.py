@@ -93,3 +93,62 @@ def takeoff_rotation(r: JumpResult) -> dict[str, float]:
     h = -float(np.nanmedian(r.angular_momentum[k, 2]))
     return {"forward_kgm2_s": h, "forward_rate_deg_s": -float(np.degrees(np.nanmedian(r.rotation_rate[k, 2]))),
             "forward_per_mh2_1_s": h / (r.athlete.mass_kg * r.athlete.height_m ** 2), "frames": int(len(k))}
+
+
+def _trunk_to_table_deg(r: JumpResult) -> np.ndarray:
+    """(n,) deg: the trunk's (the ``torso`` body's long axis, y) inclination above the table's X axis in the
+    sagittal plane; 90 = upright, small = the trunk flat over the thighs. NaN without a ``torso`` body."""
+    if "torso" not in r.body_names:
+        return np.full(r.n_frames, np.nan)
+    axis = r.body_poses[:, r.body_names.index("torso"), :3, 1]
+    return np.degrees(np.arctan2(axis[:, 1], axis[:, 0]))
+
+
+def takeoff_kinematics(r: JumpResult, flight_s: float = FLIGHT_WINDOW_S) -> dict[str, float]:
+    """The take-off's classic kinematic figures (``kinematic_figures``) of a jump's result."""
+    return kinematic_figures(r.time, {n: r.posture_angles[n] for n in ("knee", "trunk_thigh", "ankle")},
+                             r.com_position[:, 0], r.release_index, _trunk_to_table_deg(r), flight_s)
+
+
+def kinematic_figures(time: np.ndarray, posture: dict[str, np.ndarray], com_x: np.ndarray, release: int | None,
+                      trunk_deg: np.ndarray | None = None, flight_s: float = FLIGHT_WINDOW_S) -> dict[str, float]:
+    """The take-off's classic kinematic figures from the posture angles (rad, (n,) each: ``knee``, the inner knee
+    angle, 180 deg = straight; ``trunk_thigh``; ``ankle``, shank to ski; the aerodynamic database's, mean of
+    both legs), the CoM's X (n,) m and the release frame (None: not in the clip; the last frame is used):
+
+    - crouch_knee_deg: the smallest knee angle before the peak extension velocity (the in-run's crouch);
+    - release_knee_deg, release_hip_deg, release_ankle_deg, release_trunk_deg (``trunk_deg`` (n,), the trunk above
+      the table) at release;
+    - peak_knee_velocity_deg_s: the largest knee extension velocity, on the table or in the first ``flight_s`` of
+      flight (an extension still speeding up after the edge is a late take-off), its time to release (s; negative
+      before) and distance to the edge (m; negative before): the CoM's travel along the table from the peak to
+      release, the skis leaving the table at its edge;
+    - push_s: the push's duration, from the last frame before that peak with under 10 % of it to release.
+
+    NaN where the clip lacks what a figure needs."""
+    nan = float("nan")
+    time = np.asarray(time, dtype=float)
+    n = len(time)
+    rel = release if release is not None else n - 1
+    knee = np.degrees(np.asarray(posture["knee"], dtype=float))
+    rate = np.gradient(knee, time) if n > 2 else np.full(n, np.nan)
+    end = rel
+    if release is not None:
+        end = int(np.searchsorted(time, time[rel] + flight_s + 1e-9, side="right")) - 1
+    window = rate[: end + 1]
+    trunk = np.full(n, np.nan) if trunk_deg is None else np.asarray(trunk_deg, dtype=float)
+    out = {"release_knee_deg": float(knee[rel]),
+           "release_hip_deg": float(np.degrees(posture["trunk_thigh"][rel])),
+           "release_ankle_deg": float(np.degrees(posture["ankle"][rel])), "release_trunk_deg": float(trunk[rel]),
+           "crouch_knee_deg": nan, "peak_knee_velocity_deg_s": nan, "peak_knee_velocity_time_to_release_s": nan,
+           "peak_knee_velocity_distance_to_edge_m": nan, "push_s": nan}
+    if not np.isfinite(window).any():
+        return out
+    peak = int(np.nanargmax(window))
+    below = np.flatnonzero(~(rate[: peak + 1] >= 0.1 * rate[peak]))
+    known = release is not None
+    out.update(crouch_knee_deg=float(np.nanmin(knee[: peak + 1])), peak_knee_velocity_deg_s=float(rate[peak]),
+               peak_knee_velocity_time_to_release_s=float(time[peak] - time[rel]) if known else nan,
+               peak_knee_velocity_distance_to_edge_m=float(com_x[peak] - com_x[rel]) if known else nan,
+               push_s=float(time[rel] - time[below[-1]]) if below.size and known else nan)
+    return out

@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 
 from takeoff.fileio import atomic_write_text
-from takeoff.outputs.figures import drag_lift_side, force_area, takeoff_rotation, takeoff_velocity
+from takeoff.outputs.figures import (drag_lift_side, force_area, takeoff_kinematics, takeoff_rotation,
+                                     takeoff_velocity)
 from takeoff.results import JumpResult
 
 AXES = ("along", "normal", "lateral")
@@ -120,6 +121,7 @@ def jump_summary(r: JumpResult) -> dict:
     q = r.quality
     v = takeoff_velocity(r)
     spin = takeoff_rotation(r)
+    kin = takeoff_kinematics(r)
     wind_all = drag_lift_side(r, aero)
     wind, drag_area = wind_all[rel], force_area(r, wind_all[:, 0])[rel]
     with np.errstate(all="ignore"):
@@ -146,6 +148,17 @@ def jump_summary(r: JumpResult) -> dict:
             "takeoff_forward_angular_momentum_per_mh2_1_s": spin["forward_per_mh2_1_s"],
             "takeoff_forward_rotation_rate_deg_s": spin["forward_rate_deg_s"],
             "air_speed_at_release_m_s": float(r.speed[rel]),
+            # the push (takeoff.outputs.figures.kinematic_figures; knee 180 = straight, mean of both legs)
+            "crouch_knee_angle_deg": kin["crouch_knee_deg"],
+            "release_knee_angle_deg": kin["release_knee_deg"],
+            "release_hip_angle_deg": kin["release_hip_deg"],             # trunk-thigh
+            "release_ankle_angle_deg": kin["release_ankle_deg"],         # shank-ski
+            "release_trunk_angle_deg": kin["release_trunk_deg"],         # trunk above the table
+            "peak_knee_extension_velocity_deg_s": kin["peak_knee_velocity_deg_s"],
+            "peak_knee_extension_velocity_time_to_release_s": kin["peak_knee_velocity_time_to_release_s"],
+            "peak_knee_extension_velocity_distance_to_edge_m": kin["peak_knee_velocity_distance_to_edge_m"],
+            "push_duration_s": kin["push_s"],
+            "filter_cutoff_hz": _num(r.settings.get("filter_cutoff_hz")),   # the motion's low-pass
             "peak_grf_normal_BW": float(np.nanmax(grf[:, 1]) / bw),
             "mean_grf_normal_BW": float(np.nanmean(grf[: rel + 1, 1]) / bw),
             "aero_drag_at_release_N": float(wind[0]),            # along the air flow

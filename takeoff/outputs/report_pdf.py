@@ -311,4 +311,36 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
             170), fontsize=8, va="top")
         pdf.savefig(fig)
         plt.close(fig)
+        _kinematics_page(pdf, rows)
     return path
+
+
+def _kinematics_page(pdf, rows: list[dict]) -> None:
+    """The push's kinematic figures per jump (``takeoff.outputs.figures.kinematic_figures``)."""
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=A4_LANDSCAPE)
+    fig.text(0.05, 0.92, "Take-off kinematics", fontsize=16, weight="bold")
+    fig.text(0.05, 0.895, textwrap.fill(
+        "Knee: the inner knee angle (180° = straight); hip: the trunk-thigh angle; ankle: the shank-ski angle; mean "
+        "of both legs. Trunk: its inclination above the table (90° = upright). Crouch: the smallest knee angle "
+        "before the push's peak. Peak knee extension velocity: on the table or in the first 0.1 s of flight, with "
+        "its time and the CoM's travel to release (negative: before the edge; positive: the legs still speeding up "
+        "in the air, a late take-off). Push: from the last frame under 10 % of that peak to release. Velocities are "
+        "of the motion low-passed at the cutoff shown, so a peak of a few frames reads lower.",
+        170), fontsize=8, va="top")
+    ax = fig.add_axes((0.02, 0.2, 0.96, 0.6))
+    header = ["jump", "crouch\nknee\n(deg)", "knee at\nrelease\n(deg)", "hip at\nrelease\n(deg)",
+              "ankle at\nrelease\n(deg)", "trunk at\nrelease\n(deg)", "peak knee\nextension\nvelocity\n(deg/s)",
+              "its time\nto release\n(s)", "its distance\nto the edge\n(m)", "push\nduration\n(s)",
+              "low-pass\ncutoff\n(Hz)"]
+    body = [[r["jump"], _fmt(r.get("crouch_knee_angle_deg"), 1), _fmt(r.get("release_knee_angle_deg"), 1),
+             _fmt(r.get("release_hip_angle_deg"), 1), _fmt(r.get("release_ankle_angle_deg"), 1),
+             _fmt(r.get("release_trunk_angle_deg"), 1), _fmt(r.get("peak_knee_extension_velocity_deg_s"), 0),
+             _fmt(r.get("peak_knee_extension_velocity_time_to_release_s"), 3),
+             _fmt(r.get("peak_knee_extension_velocity_distance_to_edge_m"), 2), _fmt(r.get("push_duration_s"), 3),
+             _fmt(r.get("filter_cutoff_hz"), 1)]
+            for r in rows]
+    _table(ax, header, body, fontsize=8, col_widths=[0.06] + [0.09] * 10)
+    pdf.savefig(fig)
+    plt.close(fig)

@@ -112,10 +112,13 @@ def run_validate(args) -> int:
         print(f"{key}: 3D points {e['points_3d_mm']:.1f} mm | joint angles {e['joint_angles_deg']:.2f} deg | "
               f"GRF {e['grf_pct_bw']:.1f} % BW (normal {e['grf_normal_pct_bw']:.1f}, along {e['grf_along_pct_bw']:.1f}) | "
               f"joint moments {e['joint_moments_nm_per_kg']:.2f} N·m/kg | aero {e['aero_force_n']:.1f} N | "
-              f"activations {e.get('activations_rms', float('nan')):.3f} | "
-              f"angular momentum {e.get('angular_momentum_kgm2_s', float('nan')):.2f} kg·m²/s "
-              f"(take-off {e.get('takeoff_angular_momentum_error_kgm2_s', float('nan')):+.2f}) | "
-              f"release frame {e['release_frame_error']}")
+              f"activations {e.get('activations_rms', float('nan')):.3f} | release frame {e['release_frame_error']}")
+        nan = float("nan")
+        print(f"{' ' * len(key)}  angular momentum {e.get('angular_momentum_kgm2_s', nan):.2f} kg·m²/s (take-off "
+              f"{e.get('takeoff_angular_momentum_error_kgm2_s', nan):+.2f}) | knee at release "
+              f"{e.get('release_knee_angle_error_deg', nan):+.1f} deg | peak knee extension velocity "
+              f"{e.get('peak_knee_velocity_error_pct', nan):+.0f} % | push duration "
+              f"{e.get('push_duration_error_s', nan):+.3f} s")
     return 0
 
 

@@ -43,6 +43,8 @@ def _subset(result, keep: np.ndarray):
                          for k, v in result.aero.items()},
                    joint_moments=na(result.joint_moments), activations=na(result.activations),
                    angular_momentum=None if result.angular_momentum is None else result.angular_momentum[keep],
+                   posture_angles=na(result.posture_angles), com_position=result.com_position[keep],
+                   body_poses=result.body_poses[keep],
                    release_index=None if result.release_index is None else result.release_index)
 
 
@@ -61,6 +63,24 @@ def _angular_momentum_errors(result, truth: dict, contact: np.ndarray) -> dict:
     true_takeoff = -float(np.median(h_true[flight])) if flight.sum() >= 2 else float("nan")
     return {"angular_momentum_kgm2_s": _rms((h_true - result.angular_momentum[:n, 2])[contact]),
             "takeoff_angular_momentum_error_kgm2_s": takeoff_rotation(result)["forward_kgm2_s"] - true_takeoff}
+
+
+def _kinematic_figure_errors(result, truth: dict) -> dict:
+    """The take-off's kinematic figures (takeoff.outputs.figures.kinematic_figures) of the result - the truth's:
+    the knee angle at release (deg), the peak knee extension velocity (%) and the push's duration (s)."""
+    import aero_db
+
+    from takeoff.outputs.figures import kinematic_figures, takeoff_kinematics
+
+    got = takeoff_kinematics(result)
+    n = result.n_frames
+    posture = {a: truth["posture_angles"][:n, aero_db.ANGLE_NAMES.index(a)] for a in ("knee", "trunk_thigh", "ankle")}
+    rel = np.flatnonzero(truth["contact"][:n].any(axis=1))
+    want = kinematic_figures(truth["time"][:n], posture, truth["com"][:n, 0], int(rel[-1]) if rel.size else None)
+    return {"release_knee_angle_error_deg": got["release_knee_deg"] - want["release_knee_deg"],
+            "peak_knee_velocity_error_pct": 100 * (got["peak_knee_velocity_deg_s"] / want["peak_knee_velocity_deg_s"]
+                                                   - 1),
+            "push_duration_error_s": got["push_s"] - want["push_s"]}
 
 
 def jump_errors(result, truth: dict) -> dict:
@@ -108,6 +128,7 @@ def jump_errors(result, truth: dict) -> dict:
         # the forward (head towards the skis) angular momentum about the CoM, kg m^2/s: RMS on the table, and the
         # take-off's (the first 0.1 s of the flight, takeoff.outputs.figures.takeoff_rotation)
         **_angular_momentum_errors(result, truth, contact),
+        **_kinematic_figure_errors(result, truth),
         "release_frame_error": (None if result.release_index is None
                                 else int(frames[result.release_index]) - int(truth["release_index"])),
     }
