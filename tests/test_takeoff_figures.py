@@ -141,6 +141,21 @@ def test_a_late_take_off_peaks_after_release_and_no_release_leaves_timing_blank(
     assert none["release_knee_deg"] == pytest.approx(np.degrees(posture["knee"][-1]))
 
 
+def test_a_clip_without_a_take_off_leaves_the_take_off_figures_blank():
+    """The feet on the table to the last frame: no take-off speed, angle, angular momentum or release angles (they
+    would be those of a frame still on the table); the peaks on the table stay."""
+    from takeoff.outputs.report_csv import AT_TAKEOFF
+
+    r = example_result(n=40)
+    assert jump_summary(r)["takeoff_in_clip"]
+    assert np.isfinite(jump_summary(r)["takeoff_speed_m_s"])
+    for rel in (r.n_frames - 1, None):
+        row = jump_summary(replace(r, release_index=rel))
+        assert row["takeoff_in_clip"] is False
+        assert all(np.isnan(row[k]) for k in AT_TAKEOFF), {k: row[k] for k in AT_TAKEOFF}
+        assert np.isfinite(row["peak_grf_normal_BW"]) and np.isfinite(row["peak_knee_extension_r_moment_Nm_per_kg"])
+
+
 def test_the_summary_carries_the_kinematic_figures():
     r = example_result(n=40)
     row = jump_summary(r)
@@ -151,3 +166,5 @@ def test_the_summary_carries_the_kinematic_figures():
         assert key in row
     rel = r.release_index
     assert row["release_knee_angle_deg"] == pytest.approx(np.degrees(r.posture_angles["knee"][rel]))
+    ts = jump_timeseries(r)
+    assert row["peak_knee_extension_velocity_deg_s"] == pytest.approx(ts["knee_extension_velocity_deg_s"].max())

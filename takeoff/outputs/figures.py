@@ -104,6 +104,12 @@ def _trunk_to_table_deg(r: JumpResult) -> np.ndarray:
     return np.degrees(np.arctan2(axis[:, 1], axis[:, 0]))
 
 
+def knee_extension_velocity(r: JumpResult) -> np.ndarray:
+    """(n,) deg/s: the rate of the posture knee angle (inner, mean of both legs); positive = extending."""
+    knee = np.degrees(r.posture_angles["knee"])
+    return np.gradient(knee, r.time) if r.n_frames > 2 else np.full(r.n_frames, np.nan)
+
+
 def takeoff_kinematics(r: JumpResult, flight_s: float = FLIGHT_WINDOW_S) -> dict[str, float]:
     """The take-off's classic kinematic figures (``kinematic_figures``) of a jump's result."""
     return kinematic_figures(r.time, {n: r.posture_angles[n] for n in ("knee", "trunk_thigh", "ankle")},

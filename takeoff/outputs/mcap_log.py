@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from takeoff.fileio import atomic_path
-from takeoff.outputs.figures import drag_lift_side, force_area
+from takeoff.outputs.figures import drag_lift_side, force_area, knee_extension_velocity
 from takeoff.results import JumpResult
 
 ARROW_SCALE = 1.0 / 1000.0   # m per N for force arrows (1 kN -> 1 m)
@@ -86,6 +86,7 @@ def _series_groups(r: JumpResult) -> dict[str, dict[str, np.ndarray]]:
                                                                  else r.coordinates.values[:, i])
                          for i, (n, u) in enumerate(zip(r.coordinates.names, r.coordinates.units))}
     g["posture_angles"] = {f"{n}_deg": deg(r.posture_angles.values[:, i]) for i, n in enumerate(r.posture_angles.names)}
+    g["posture_angles"]["knee_extension_velocity_deg_s"] = knee_extension_velocity(r)
     bw = r.body_weight
     grf = {}
     for side, load in r.grf.items():

@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 
 from takeoff.fileio import atomic_write_text
-from takeoff.outputs.figures import (drag_lift_side, force_area, takeoff_kinematics, takeoff_rotation,
-                                     takeoff_velocity)
+from takeoff.outputs.figures import (drag_lift_side, force_area, knee_extension_velocity, takeoff_kinematics,
+                                     takeoff_rotation, takeoff_velocity)
 from takeoff.results import JumpResult
 
 AXES = ("along", "normal", "lateral")
@@ -46,6 +46,7 @@ def jump_timeseries(r: JumpResult) -> pd.DataFrame:
         cols[f"{n}_deg" if u == "rad" else f"{n}_{u}"] = np.degrees(v) if u == "rad" else v
     for i, n in enumerate(r.posture_angles.names):
         cols[f"posture_{n}_deg"] = np.degrees(r.posture_angles.values[:, i])
+    cols["knee_extension_velocity_deg_s"] = knee_extension_velocity(r)   # the posture knee's rate, + = extending
     cols["com_x_m"], cols["com_y_m"], cols["com_z_m"] = r.com_position.T
     cols["speed_m_s"] = r.speed
     bw = r.body_weight
@@ -107,6 +108,16 @@ PEAK_MOMENTS = (("hip_flexion", "hip_extension"), ("knee_angle", "knee_extension
                 ("ankle_angle", "ankle_plantarflexion"))
 
 
+# the summary's figures of the take-off itself (at and after release): blank for a clip that shows none
+AT_TAKEOFF = ("takeoff_speed_m_s", "takeoff_velocity_normal_m_s", "takeoff_angle_deg",
+              "takeoff_forward_angular_momentum_kgm2_s", "takeoff_forward_angular_momentum_per_mh2_1_s",
+              "takeoff_forward_rotation_rate_deg_s", "air_speed_at_release_m_s", "release_knee_angle_deg",
+              "release_hip_angle_deg", "release_ankle_angle_deg", "release_trunk_angle_deg",
+              "peak_knee_extension_velocity_deg_s", "peak_knee_extension_velocity_time_to_release_s",
+              "peak_knee_extension_velocity_distance_to_edge_m", "push_duration_s", "aero_drag_at_release_N",
+              "aero_lift_at_release_N", "drag_area_at_release_m2")
+
+
 def _num(v) -> float:
     """A quality figure as float (NaN where absent; saved results store NaN as null)."""
     return float("nan") if v is None else float(v)
@@ -140,6 +151,8 @@ def jump_summary(r: JumpResult) -> dict:
             # the release frame (synchronised video frame; empty when the clip shows none, see the warnings)
             "release_frame": (int(round(r.time[r.release_index] * r.fps))
                               if r.release_index is not None and r.release_index < r.n_frames - 1 else ""),
+            # False: the feet are on the table to the clip's last frame (or in none); the take-off figures are blank
+            "takeoff_in_clip": bool(r.release_index is not None and r.release_index < r.n_frames - 1),
             "takeoff_speed_m_s": v["speed_m_s"],                  # the CoM's, at release
             "takeoff_velocity_normal_m_s": v["normal_m_s"],      # normal to the table: the push's outcome
             "takeoff_angle_deg": v["angle_deg"],                 # the CoM's path above the table
@@ -182,6 +195,8 @@ def jump_summary(r: JumpResult) -> dict:
                 row[f"peak_{action}_{side}_moment_Nm_per_kg"] = float(np.nanmax(extensor))
                 if coord == "ankle_angle":   # the in-run crouch's (the ski boot's forward lean supplies part)
                     row[f"peak_ankle_dorsiflexion_{side}_moment_Nm_per_kg"] = float(np.nanmax(-extensor))
+    if not row["takeoff_in_clip"]:      # on the table to the last frame: no take-off to give figures of
+        row.update({k: float("nan") for k in AT_TAKEOFF})
     return row
 
 

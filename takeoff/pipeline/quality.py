@@ -148,13 +148,13 @@ def gaps_warning(gaps) -> str | None:
 
 def release_warning(release: int | None, n_frames: int, fps: float) -> str | None:
     """A warning when the clip shows no release from the table: a foot is on it in the last frame (or in none),
-    so the take-off figures (speed, angle, forces at release) are those of the clip's last frame."""
+    so the summary leaves the take-off figures (speed, angle, angular momentum, angles at release) blank."""
     if release is not None and release < n_frames - 1:
         return None
     where = "in no frame" if release is None else "up to the clip's last frame"
     return (f"release: no take-off in the clip (the feet are on the table {where} of {n_frames}, "
-            f"{n_frames / fps:.2f} s): the take-off figures are those of the last frame; film on past the table edge "
-            "or give release_frame in session.toml")
+            f"{n_frames / fps:.2f} s): the take-off figures (at and after release) are left blank; film on past the "
+            "table edge or give release_frame in session.toml")
 
 
 def before_table_warning(foot_x: np.ndarray, contact: np.ndarray, table_length_m: float, fps: float) -> str | None:
