@@ -254,7 +254,11 @@ def coverage_warnings(covered: Mapping[str, np.ndarray], slack: int = COVERAGE_S
     best = max(counts, key=counts.get)
     out = []
     for cam, n in counts.items():
-        if counts[best] - n > slack:
+        if counts[best] - n > slack and covered[cam].all():     # tracked throughout: its clip is the shorter
+            out.append(f"sync: {cam}'s clip has {n} frames, {counts[best] - n} fewer than {best}'s keypoints cover "
+                       f"({_coverage_text(covered[best])}): its offset rests on those frames alone and is less "
+                       "certain (or give the offsets by hand: method fixed)")
+        elif counts[best] - n > slack:
             out.append(f"sync: {cam}'s keypoints cover only {_coverage_text(covered[cam])}, "
                        f"{counts[best] - n} fewer than {best}'s ({_coverage_text(covered[best])}): its offset rests "
                        "on those frames alone and is less certain; check that its keypoints are complete (or give "

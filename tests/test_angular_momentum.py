@@ -80,9 +80,10 @@ def test_nan_frames_stay_nan(model):
 
 
 def test_conserved_in_the_real_drop_jumps_flight(dropjump_model, dropjump):
-    """DJ1 of ../shared, OpenSim's IK at 6 Hz: after the push-off (the plates unloaded from 2.18 s) the sagittal
-    angular momentum stays within 0.5 kg·m²/s of its mean over 2.20-2.50 s (measured SD 0.32), while over the
-    contact it swings over ~20 kg·m²/s (the landing's forward rotation stopped, the push's built)."""
+    """DJ1 of ../shared, OpenSim's IK at 6 Hz: in the flight after the push-off (the plates unloaded from 2.18 s)
+    the sagittal angular momentum stays within 0.5 kg·m²/s (SD; measured 0.32) of its mean over 2.20-2.50 s, as it
+    must with no external moment but the air's. (Over the contact it is not compared with the plates' moment: this
+    trial's kinematics and plates disagree there by a pitch moment, as OpenSim's own ID residual shows.)"""
     from takeoff.dynamics.filtering import opensim_coordinate_filter
     from takeoff.kinematics.motion import read_motion
 
@@ -91,10 +92,9 @@ def test_conserved_in_the_real_drop_jumps_flight(dropjump_model, dropjump):
     h = centroidal_angular_momentum(dropjump_model, qf, qd).momentum[:, 2]
     flight = (time >= 2.20) & (time <= 2.50)
     contact = (time >= 1.45) & (time <= 2.15)
-    swing = np.ptp(h[contact])
-    assert swing > 15.0
     assert np.std(h[flight]) < 0.5
-    assert np.ptp(h[flight]) < 0.1 * swing
+    assert np.ptp(h[flight]) < 1.5
+    assert np.ptp(h[contact]) > 5 * np.ptp(h[flight])    # it does change where the feet push
 
 
 def test_outputs_carry_it(tmp_path):
@@ -114,13 +114,18 @@ def test_outputs_carry_it(tmp_path):
     rel = r.release_index
     h[rel + 1:, 2] = -20.0                               # conserved in the flight
     h[rel, 2] = -35.0                                    # the release frame itself is not what is reported
+    h[-2:, 2] = -90.0                                    # the clip's last frames (the low-pass's edge): left out
     rate = h / 10.0
     r = replace(r, angular_momentum=h, rotation_rate=rate)
     spin = takeoff_rotation(r)
+    flight = (r.time > r.time[rel]) & (r.time - r.time[rel] <= 0.1 + 1e-9)
+    flight[-2:] = False
+    assert spin["frames"] == int(flight.sum()) >= 2
     assert spin["forward_kgm2_s"] == pytest.approx(20.0)
+    assert spin["spread_kgm2_s"] == pytest.approx(0.0)
     assert spin["forward_rate_deg_s"] == pytest.approx(np.degrees(2.0))
-    assert spin["forward_per_mh2_1_s"] == pytest.approx(20.0 / (r.athlete.mass_kg * r.athlete.height_m ** 2))
-    assert spin["frames"] == int(np.sum((r.time > r.time[rel]) & (r.time - r.time[rel] <= 0.1 + 1e-9)))
+    m, height = r.athlete.mass_kg, r.athlete.height_m
+    assert spin["forward_dimensionless"] == pytest.approx(20.0 / (m * height * np.sqrt(9.80665 * height)))
     ts = jump_timeseries(r)
     assert np.allclose(ts["angular_momentum_z_kgm2_s"], h[:, 2])
     assert np.allclose(ts["forward_rotation_rate_deg_s"], -np.degrees(rate[:, 2]))
@@ -132,6 +137,15 @@ def test_outputs_carry_it(tmp_path):
     assert old.angular_momentum is None
     assert np.isnan(jump_summary(old)["takeoff_forward_angular_momentum_kgm2_s"])
     assert "angular_momentum_z_kgm2_s" not in jump_timeseries(old)
-    # no flight frames in the clip: the release frame
-    none = replace(r, release_index=n - 1)
-    assert takeoff_rotation(none)["forward_kgm2_s"] == pytest.approx(-h[n - 1, 2])
+    # fewer than two flight frames: no figure (a frame on the table holds the push's value, not the flight's)
+    short = replace(r, release_index=n - 3)
+    assert np.isnan(takeoff_rotation(short)["forward_kgm2_s"]) and takeoff_rotation(short)["frames"] == 0
+    # a flight whose value wanders: the spread shows it, and the run warns
+    from takeoff.pipeline.quality import rotation_spread_warning
+
+    h2 = h.copy()
+    h2[rel + 1:n - 2, 2] = -np.linspace(10.0, 30.0, n - 3 - rel)
+    wandering = takeoff_rotation(replace(r, angular_momentum=h2))
+    assert wandering["spread_kgm2_s"] > 5.0
+    assert "angular momentum: over the" in rotation_spread_warning(wandering)
+    assert rotation_spread_warning(spin) is None

@@ -36,14 +36,15 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0
     assert abs(e["release_frame_error"]) <= 1
-    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.80, at take-off +0.29 of 23.9
+    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.80, at take-off +0.41 of 23.9
     assert e["angular_momentum_kgm2_s"] < 2.0
     assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 1.5
     # the knee at release (measured +4.4 deg) and the push's duration (+0.042 s); the peak knee extension velocity
-    # reads 30 % low: the synthetic extension speeds up to 1180 deg/s in its last frames, which the low-pass rounds
+    # reads 30 % low (22-40 % over 18 jumps): the synthetic extension speeds up to 1180 deg/s in its last frames,
+    # which the low-pass rounds off. A guard on that known bias, not an accuracy claim
     assert abs(e["release_knee_angle_error_deg"]) < 8.0
     assert abs(e["push_duration_error_s"]) < 0.08
-    assert -45.0 < e["peak_knee_velocity_error_pct"] < 10.0
+    assert -42.0 < e["peak_knee_velocity_error_pct"] < -18.0
 
 
 def test_no_joint_moment_or_reserve_spikes_around_the_release(validation):

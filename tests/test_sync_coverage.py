@@ -55,7 +55,8 @@ def test_truncated_camera_is_warned_of(demo):
     assert len(end.warnings) == 1
     assert "cam02" in end.warnings[0] and "frames 0-88, 89 of 100" in end.warnings[0]
     start = xcorr_offsets(_cut(demo, "cam04", "short_start"))
-    assert len(start.warnings) == 1 and "cam04" in start.warnings[0] and "frames 0-88, 89 of 89" in start.warnings[0]
+    # a shorter clip tracked throughout: said so, without doubting its keypoints
+    assert len(start.warnings) == 1 and "cam04's clip has 89 frames, 11 fewer than" in start.warnings[0]
     # a few frames fewer is not worth a warning
     assert xcorr_offsets(_cut(demo, "cam02", "nan_end", 3)).warnings == []
 
@@ -117,4 +118,4 @@ def test_cli_prints_the_coverage_warning(tmp_path, capsys):
     res = json.loads(out.out)
     assert res["offsets_frames"]["camB"] == pytest.approx(2.3, abs=0.3)
     assert len(res["warnings"]) == 1 and "camB" in res["warnings"][0]
-    assert "warning: sync: camB's keypoints cover only frames 0-99" in out.err
+    assert "warning: sync: camB's clip has 100 frames, 20 fewer than camA's" in out.err

@@ -168,3 +168,22 @@ def test_the_summary_carries_the_kinematic_figures():
     assert row["release_knee_angle_deg"] == pytest.approx(np.degrees(r.posture_angles["knee"][rel]))
     ts = jump_timeseries(r)
     assert row["peak_knee_extension_velocity_deg_s"] == pytest.approx(ts["knee_extension_velocity_deg_s"].max())
+
+
+def test_kinematic_figures_with_gaps_a_late_start_and_the_feet():
+    """A knee angle missing between the push's start and its peak leaves the push blank (it was read as under 10 %
+    and cut the push short); a clip that starts with the knee already extending has no crouch; with the feet's
+    positions, the distance to the edge is theirs at the peak."""
+    from takeoff.outputs.figures import kinematic_figures
+
+    t, posture, x, rel = _push()
+    gap = {k: v.copy() for k, v in posture.items()}
+    gap["knee"][84] = np.nan
+    assert np.isnan(kinematic_figures(t, gap, x, rel)["push_s"])
+    assert np.isfinite(kinematic_figures(t, gap, x, rel)["peak_knee_velocity_deg_s"])
+    late = {k: v[80:] for k, v in posture.items()}
+    k = kinematic_figures(t[80:], late, x[80:], rel - 80)
+    assert np.isnan(k["crouch_knee_deg"]) and np.isnan(k["push_s"])
+    feet = x - x[rel] - 0.05                     # the balls of the feet 5 cm short of the edge at release
+    k = kinematic_figures(t, posture, x, rel, feet_x=feet)
+    assert k["peak_knee_velocity_distance_to_edge_m"] == pytest.approx(feet[90])

@@ -8,8 +8,9 @@ composite inertia about the CoM at that instant: the rate of the body "locked" i
 2008) puts it as a rate a coach reads. Sign: Z = X x Y points to the athlete's right, so a positive H_z turns
 the head backwards; the forward rotation (head towards the skis) is -H_z.
 
-Its change over a contact is the external moments' impulse about the CoM (ground and air), the check
-``tests/test_angular_momentum.py`` makes on the plates of the real drop jump.
+Its change over a contact is the external moments' impulse about the CoM (ground and air). In a flight it stays
+constant: ``tests/test_angular_momentum.py`` checks that on the real drop jump's flight (SD 0.32 kg·m²/s), and
+``takeoff validate`` compares it with the synthetic take-off's truth.
 """
 from __future__ import annotations
 

@@ -77,22 +77,34 @@ def flight_window(r: JumpResult, window_s: float = FLIGHT_WINDOW_S) -> np.ndarra
     return k[r.time[k] - r.time[r.release_index] <= window_s + 1e-9]
 
 
+END_EDGE_FRAMES = 2      # the clip's last frames, where the low-pass's edge bends the motion, are left out
+
+
 def takeoff_rotation(r: JumpResult) -> dict[str, float]:
     """What the jumper rotates with into the flight: the forward angular momentum about the CoM (kg·m²/s, -H_z:
-    head towards the skis; takeoff.dynamics.angular_momentum), the same per body mass and height squared (1/s) and
-    the whole body's forward rotation rate (deg/s). The median over the first 0.1 s of the flight, where (but for
-    the air's small moment) H is conserved and no low-pass edge at release smears it; the release frame (the last
-    frame without a release) where the clip shows under two flight frames. ``frames``: how many frames it rests
-    on. NaN for a result saved without them."""
+    head towards the skis; takeoff.dynamics.angular_momentum, the athlete's own body without skis and boots), the
+    same made dimensionless, H / (m h sqrt(g h)), and the whole body's forward rotation rate (deg/s). The median
+    over the first 0.1 s of the flight (without the clip's last END_EDGE_FRAMES frames), where (but for the air's
+    small moment) H is conserved; ``spread_kgm2_s`` its range there (large: the flight's value is uncertain),
+    ``frames`` how many frames it rests on. NaN with fewer than two such frames (a frame still on the table holds
+    the push's value, not the flight's) and for a result saved without them."""
     nan = float("nan")
+    out = {"forward_kgm2_s": nan, "forward_rate_deg_s": nan, "forward_dimensionless": nan, "spread_kgm2_s": nan,
+           "frames": 0}
     if r.angular_momentum is None or r.rotation_rate is None:
-        return {"forward_kgm2_s": nan, "forward_rate_deg_s": nan, "forward_per_mh2_1_s": nan, "frames": 0}
+        return out
     k = flight_window(r)
+    k = k[k < r.n_frames - END_EDGE_FRAMES]
+    h_k = -r.angular_momentum[k, 2]
+    k = k[np.isfinite(h_k)]
     if len(k) < 2:
-        k = np.array([r.release_index if r.release_index is not None else r.n_frames - 1])
-    h = -float(np.nanmedian(r.angular_momentum[k, 2]))
-    return {"forward_kgm2_s": h, "forward_rate_deg_s": -float(np.degrees(np.nanmedian(r.rotation_rate[k, 2]))),
-            "forward_per_mh2_1_s": h / (r.athlete.mass_kg * r.athlete.height_m ** 2), "frames": int(len(k))}
+        return out
+    h = -float(np.median(r.angular_momentum[k, 2]))
+    g, height = 9.80665, r.athlete.height_m
+    out.update(forward_kgm2_s=h, forward_rate_deg_s=-float(np.degrees(np.nanmedian(r.rotation_rate[k, 2]))),
+               forward_dimensionless=h / (r.athlete.mass_kg * height * np.sqrt(g * height)),
+               spread_kgm2_s=float(np.ptp(r.angular_momentum[k, 2])), frames=int(len(k)))
+    return out
 
 
 def _trunk_to_table_deg(r: JumpResult) -> np.ndarray:
@@ -113,23 +125,34 @@ def knee_extension_velocity(r: JumpResult) -> np.ndarray:
 def takeoff_kinematics(r: JumpResult, flight_s: float = FLIGHT_WINDOW_S) -> dict[str, float]:
     """The take-off's classic kinematic figures (``kinematic_figures``) of a jump's result."""
     return kinematic_figures(r.time, {n: r.posture_angles[n] for n in ("knee", "trunk_thigh", "ankle")},
-                             r.com_position[:, 0], r.release_index, _trunk_to_table_deg(r), flight_s)
+                             r.com_position[:, 0], r.release_index, _trunk_to_table_deg(r), flight_s, _feet_x(r))
+
+
+def _feet_x(r: JumpResult) -> np.ndarray | None:
+    """(n,) m: the mean X of the two ``toes`` bodies' origins (the MTP joints, the balls of the feet) in the table
+    frame, whose origin is the table edge; None where the model has no toes_r / toes_l."""
+    if not {"toes_r", "toes_l"} <= set(r.body_names):
+        return None
+    return 0.5 * sum(r.body_poses[:, r.body_names.index(b), 0, 3] for b in ("toes_r", "toes_l"))
 
 
 def kinematic_figures(time: np.ndarray, posture: dict[str, np.ndarray], com_x: np.ndarray, release: int | None,
-                      trunk_deg: np.ndarray | None = None, flight_s: float = FLIGHT_WINDOW_S) -> dict[str, float]:
+                      trunk_deg: np.ndarray | None = None, flight_s: float = FLIGHT_WINDOW_S,
+                      feet_x: np.ndarray | None = None) -> dict[str, float]:
     """The take-off's classic kinematic figures from the posture angles (rad, (n,) each: ``knee``, the inner knee
     angle, 180 deg = straight; ``trunk_thigh``; ``ankle``, shank to ski; the aerodynamic database's, mean of
     both legs), the CoM's X (n,) m and the release frame (None: not in the clip; the last frame is used):
 
-    - crouch_knee_deg: the smallest knee angle before the peak extension velocity (the in-run's crouch);
+    - crouch_knee_deg: the smallest knee angle before the peak extension velocity (the in-run's crouch; NaN when
+      the clip starts with the knee already extending);
     - release_knee_deg, release_hip_deg, release_ankle_deg, release_trunk_deg (``trunk_deg`` (n,), the trunk above
       the table) at release;
     - peak_knee_velocity_deg_s: the largest knee extension velocity, on the table or in the first ``flight_s`` of
       flight (an extension still speeding up after the edge is a late take-off), its time to release (s; negative
-      before) and distance to the edge (m; negative before): the CoM's travel along the table from the peak to
-      release, the skis leaving the table at its edge;
-    - push_s: the push's duration, from the last frame before that peak with under 10 % of it to release.
+      before) and distance to the edge (m; negative before): ``feet_x`` (n,) m at the peak, the balls of the feet
+      along the table from its edge (without it, the CoM's travel from the peak to release);
+    - push_s: the push's duration, from the last frame before that peak with under 10 % of it to release (NaN when
+      a frame between them has no knee angle, or the clip starts after it).
 
     NaN where the clip lacks what a figure needs."""
     nan = float("nan")
@@ -151,10 +174,17 @@ def kinematic_figures(time: np.ndarray, posture: dict[str, np.ndarray], com_x: n
     if not np.isfinite(window).any():
         return out
     peak = int(np.nanargmax(window))
-    below = np.flatnonzero(~(rate[: peak + 1] >= 0.1 * rate[peak]))
+    before = rate[: peak + 1]
+    below = np.flatnonzero(np.isfinite(before) & (before < 0.1 * rate[peak]))
+    start = int(below[-1]) if below.size and np.isfinite(before[below[-1]:]).all() else None
     known = release is not None
-    out.update(crouch_knee_deg=float(np.nanmin(knee[: peak + 1])), peak_knee_velocity_deg_s=float(rate[peak]),
+    if feet_x is not None and np.isfinite(feet_x[peak]):
+        edge = float(feet_x[peak])
+    else:
+        edge = float(com_x[peak] - com_x[rel]) if known else nan
+    out.update(crouch_knee_deg=float(np.nanmin(knee[: peak + 1])) if start is not None else nan,
+               peak_knee_velocity_deg_s=float(rate[peak]),
                peak_knee_velocity_time_to_release_s=float(time[peak] - time[rel]) if known else nan,
-               peak_knee_velocity_distance_to_edge_m=float(com_x[peak] - com_x[rel]) if known else nan,
-               push_s=float(time[rel] - time[below[-1]]) if below.size and known else nan)
+               peak_knee_velocity_distance_to_edge_m=edge if known else nan,
+               push_s=float(time[rel] - time[start]) if start is not None and known else nan)
     return out

@@ -110,12 +110,12 @@ PEAK_MOMENTS = (("hip_flexion", "hip_extension"), ("knee_angle", "knee_extension
 
 # the summary's figures of the take-off itself (at and after release): blank for a clip that shows none
 AT_TAKEOFF = ("takeoff_speed_m_s", "takeoff_velocity_normal_m_s", "takeoff_angle_deg",
-              "takeoff_forward_angular_momentum_kgm2_s", "takeoff_forward_angular_momentum_per_mh2_1_s",
-              "takeoff_forward_rotation_rate_deg_s", "air_speed_at_release_m_s", "release_knee_angle_deg",
-              "release_hip_angle_deg", "release_ankle_angle_deg", "release_trunk_angle_deg",
-              "peak_knee_extension_velocity_deg_s", "peak_knee_extension_velocity_time_to_release_s",
-              "peak_knee_extension_velocity_distance_to_edge_m", "push_duration_s", "aero_drag_at_release_N",
-              "aero_lift_at_release_N", "drag_area_at_release_m2")
+              "takeoff_forward_angular_momentum_kgm2_s", "takeoff_forward_angular_momentum_dimensionless",
+              "takeoff_forward_rotation_rate_deg_s", "takeoff_angular_momentum_spread_kgm2_s",
+              "air_speed_at_release_m_s", "release_knee_angle_deg", "release_hip_angle_deg", "release_ankle_angle_deg",
+              "release_trunk_angle_deg", "peak_knee_extension_velocity_deg_s",
+              "peak_knee_extension_velocity_time_to_release_s", "peak_knee_extension_velocity_distance_to_edge_m",
+              "push_duration_s", "aero_drag_at_release_N", "aero_lift_at_release_N", "drag_area_at_release_m2")
 
 
 def _num(v) -> float:
@@ -158,8 +158,10 @@ def jump_summary(r: JumpResult) -> dict:
             "takeoff_angle_deg": v["angle_deg"],                 # the CoM's path above the table
             # about the CoM, the first 0.1 s of the flight: what the jumper rotates with (+: head towards the skis)
             "takeoff_forward_angular_momentum_kgm2_s": spin["forward_kgm2_s"],
-            "takeoff_forward_angular_momentum_per_mh2_1_s": spin["forward_per_mh2_1_s"],
+            "takeoff_forward_angular_momentum_dimensionless": spin["forward_dimensionless"],   # H / (m h sqrt(g h))
             "takeoff_forward_rotation_rate_deg_s": spin["forward_rate_deg_s"],
+            "takeoff_angular_momentum_spread_kgm2_s": spin["spread_kgm2_s"],    # its range over those frames
+            "takeoff_angular_momentum_frames": spin["frames"],
             "air_speed_at_release_m_s": float(r.speed[rel]),
             # the push (takeoff.outputs.figures.kinematic_figures; knee 180 = straight, mean of both legs)
             "crouch_knee_angle_deg": kin["crouch_knee_deg"],

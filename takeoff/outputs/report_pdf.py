@@ -303,8 +303,9 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig.text(0.05, 0.895, textwrap.fill(
             "At release: the CoM's speed, its velocity normal to the table (what the push adds) and the angle of its "
             "path above the table; drag along the air flow, drag area = drag / (½ρw²), lift perpendicular to the "
-            "flow. Angular momentum about the CoM the jumper takes into the flight (its first 0.1 s), forward (head "
-            "towards the skis) positive, and the rate the whole body rotates with. Joint moments: the "
+            "flow. Angular momentum about the CoM the jumper's body (without skis and boots) takes into the flight "
+            "(its first 0.1 s), forward (head towards the skis) positive, and the rate the whole body rotates with; "
+            "the summary CSV adds it made dimensionless, H / (m h √(gh)), and its spread. Joint moments: the "
             "largest on the table (up to release) in each direction named, right / left, "
             "per kg of body mass (in the in-run's crouch the ski boot's forward-lean support supplies part of the "
             "dorsiflexion moment; the model has no boot, so it is the joint's).",

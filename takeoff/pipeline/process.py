@@ -533,8 +533,9 @@ def process_jump(job: JumpJob) -> dict:
                   contact, list(loads.parts.values()))
     from takeoff.dynamics.angular_momentum import centroidal_angular_momentum
 
-    # the athlete with the skis' and boots' point masses: the system that rotates in the flight
-    spin = log.run("angular momentum", centroidal_angular_momentum, model, q, qd)
+    # the athlete's own body (as the take-off velocity): the skis' and boots' point masses left out, since the
+    # skis' own pitch inertia is not modelled and the jumper turns them in the air apart from the body
+    spin = log.run("angular momentum", centroidal_angular_momentum, fit.model, q, qd)
     so = None
     if model.muscles is not None:
         so = log.run("static optimisation", lambda: cache.run(
@@ -631,6 +632,13 @@ def process_jump(job: JumpJob) -> dict:
                   "wind_m_s": [float(w) for w in h.wind_m_s], "table_length_m": float(h.table_length_m),
                   "lumbar_flexion_gain": lumbar_flexion_gain(model)},
         recorded_at=recorded_at, recorded_at_source=recorded_source)
+    from takeoff.outputs.figures import takeoff_rotation
+
+    spread = qc.rotation_spread_warning(takeoff_rotation(result))
+    if spread:         # the result's warnings list is the quality's: the summary and run.log get it too
+        print(f"[{jump.key}] warning: {spread}", file=sys.stderr, flush=True)
+        warnings.append(spread)
+
     def progress(what: str, end: str = " ...") -> None:   # the outputs take seconds (the MCAP's video frames)
         if not job.quiet:
             print(f"[{jump.key}] outputs: {what}{end}", file=sys.stderr, flush=True)

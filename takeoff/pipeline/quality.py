@@ -211,3 +211,22 @@ def calibration_fit_warning(report: dict) -> str | None:
     listed = _listed([f"{c} {r['rms_px']:.1f} px" for c, r in bad.items()])
     return (f"calibration: control points reproject poorly ({listed} RMS, expected about 1 px): a point is "
             "misnamed or two rows of a points file are swapped; the 3D points are not to be trusted")
+
+
+SPREAD_WARN_KGM2_S = 5.0     # the take-off angular momentum's range over its flight frames: above this...
+SPREAD_WARN_SHARE = 0.25     # ...and this share of its value, the flight does not pin it down
+
+
+def rotation_spread_warning(spin: dict) -> str | None:
+    """A warning when the angular momentum taken into the flight (``takeoff.outputs.figures.takeoff_rotation``)
+    changes over its flight frames by more than 5 kg·m²/s and a quarter of its value: the air's moment cannot do
+    that in 0.1 s, so the kinematics there (few frames, keypoints lost in the flight, the clip's end) are in doubt."""
+    h, spread = spin.get("forward_kgm2_s"), spin.get("spread_kgm2_s")
+    if h is None or spread is None or not np.isfinite(spread):
+        return None
+    if spread <= SPREAD_WARN_KGM2_S or spread <= SPREAD_WARN_SHARE * abs(h):
+        return None
+    return (f"angular momentum: over the {spin.get('frames')} flight frames it is taken from it varies by "
+            f"{spread:.1f} kg·m²/s (median {h:.1f}), more than the air's moment can change it: the take-off's "
+            "angular momentum and rotation rate are uncertain; film more of the flight, or check its keypoints")
+
