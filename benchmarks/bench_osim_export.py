@@ -46,6 +46,9 @@ def main() -> int:
     print(f"  mass error {err['mass_kg']:.1e} kg, whole-body CoM max error {err['com_m']:.2e} m")
     print(f"  inverse dynamics max |OpenSim - takeoff|: {err['id_moment_nm']:.2e} N·m (rotations), "
           f"{err['id_force_n']:.2e} N (translations), relative {err['id_rel']:.1e}")
+    if "muscles" in err:
+        print(f"  {err['muscles']} muscles on FunctionBasedPaths: max length error {err['muscle_length_m']:.2e} m, "
+              f"moment arm {err['muscle_moment_arm_m']:.2e} m")
     return 0
 
 

@@ -73,7 +73,7 @@ def test_cli_export_and_refusals(default_model, tmp_path, capsys):
     out = tmp_path / "athlete.osim"
     assert cli.main(["model", "export", str(src), "--out", str(out), "--gravity", "0", "-9.81", "0"]) == 0
     text = capsys.readouterr().out
-    assert out.is_file() and "muscles are NOT exported" in text
+    assert out.is_file() and "302 muscles (DeGrooteFregly2016, rigid tendons) on FunctionBasedPath" in text
     assert [float(v) for v in _parse(out).findtext("gravity").split()] == [0.0, -9.81, 0.0]
     assert cli.main(["model", "export", str(src), "--out", str(src)]) == 1
     err = capsys.readouterr().err
@@ -142,3 +142,59 @@ def test_small_model_chains_mimics_and_welds(tmp_path):
     m = _parse(path)
     assert m.get("name") == "small_test"
     assert [j.get("name") for j in m.find("JointSet/objects")] == ["j0_axis0", "j0", "j1_axis0", "j1", "j2", "j3"]
+
+
+def test_muscles_are_exported_as_function_based_paths(scaled_model, tmp_path):
+    """Every muscle of the (scaled) model is a DeGrooteFregly2016Muscle on a FunctionBasedPath whose coordinate
+    paths name the exported joints' coordinates; its parameters are the model's (the athlete's scaled, doubled
+    strength); --no-muscles / muscles=False leaves the ForceSet out."""
+    model = scaled_model
+    ms = model.muscles
+    root = _parse(export_osim(model, tmp_path / "m.osim"))
+    muscles = root.findall("ForceSet/objects/DeGrooteFregly2016Muscle")
+    assert [m.get("name") for m in muscles] == list(ms.names)
+    joints = {j.get("name"): {c.get("name") for c in j.findall("coordinates/Coordinate")}
+              for j in root.find("JointSet/objects")}
+    kinds = {"MultivariatePolynomialFunction": 0, "ExpressionBasedFunction": 0}
+    for m in muscles:
+        i = ms.index(m.get("name"))
+        path = m.find("FunctionBasedPath")
+        for cp in path.find("coordinate_paths").text.split():
+            _, jointset, joint, coord = cp.split("/")
+            assert jointset == "jointset" and coord in joints[joint]
+        fn = path.find("length_function")[0]
+        kinds[fn.tag] += 1
+        assert float(m.find("max_isometric_force").text) == pytest.approx(ms.max_isometric_force[i], rel=1e-12)
+        assert float(m.find("tendon_slack_length").text) == pytest.approx(ms.tendon_slack_length[i], rel=1e-12)
+        assert m.find("ignore_tendon_compliance").text == "true"
+        assert float(m.find("active_force_width_scale").text) == 1.5
+    assert kinds == {"MultivariatePolynomialFunction": 288, "ExpressionBasedFunction": 14}
+    bare = _parse(export_osim(model, tmp_path / "bare.osim", muscles=False))
+    assert bare.find("ForceSet") is None
+    assert cli.main(["model", "export", "default", "--out", str(tmp_path / "c.osim"), "--no-muscles"]) == 0
+    assert _parse(tmp_path / "c.osim").find("ForceSet") is None
+
+
+def test_exported_length_functions_equal_the_model_polynomials(scaled_model):
+    """The re-expansion in q (and the blended paths' expression) gives takeoff's lengths at random poses over the
+    coordinates' ranges, to round-off; the blended ones' Lepton expression evaluates to the same in Python."""
+    import math
+
+    from takeoff.model.osim_export_muscles import opensim_term_exponents, path_function
+
+    model = scaled_model
+    ms = model.muscles
+    rng = np.random.default_rng(4)
+    q = rng.uniform(model.coordinate_ranges[:, 0], model.coordinate_ranges[:, 1], (50, model.n_coordinates))
+    lengths, _ = ms.evaluate(q[:, [model.coordinate_names.index(c) for c in ms.coordinate_names]])
+    assert opensim_term_exponents(3, 2).tolist() == [[0, 0, 0], [0, 0, 1], [0, 0, 2], [0, 1, 0], [0, 1, 1],
+                                                     [0, 2, 0], [1, 0, 0], [1, 0, 1], [1, 1, 0], [2, 0, 0]]
+    for i in range(ms.n_muscles):
+        fn = path_function(ms, i)
+        qs = q[:, [model.coordinate_names.index(c) for c in fn.coordinates]]
+        assert np.allclose(fn.evaluate(qs), lengths[:, i], rtol=0, atol=1e-8), ms.names[i]
+        if fn.blend is not None:
+            expression, variables = fn.expression()
+            env = {"tanh": math.tanh, **{v: float(qs[0, k]) for k, v in enumerate(variables)}}
+            assert eval(expression.replace("^", "**"), {"__builtins__": {}}, env) == pytest.approx(lengths[0, i],
+                                                                                                  abs=1e-8)

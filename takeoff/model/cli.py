@@ -31,8 +31,8 @@ def register(subparsers) -> None:
                           "and reuse them on the next import")
     imp.set_defaults(func=_import)
 
-    exp = sub.add_parser("export", help="write a takeoff model file as an OpenSim .osim model (skeleton, markers; "
-                                        "no muscles; opensim not needed)")
+    exp = sub.add_parser("export", help="write a takeoff model file as an OpenSim .osim model (skeleton, markers, "
+                                        "muscles on function-based paths for OpenSim 4.5+; opensim not needed)")
     exp.add_argument("file", nargs="?", default=None, help=MODEL_HELP)
     exp.add_argument("--out", required=True, help="OpenSim model to write (.osim)")
     exp.add_argument("--gravity", nargs=3, type=float, default=None, metavar=("GX", "GY", "GZ"),
@@ -40,6 +40,8 @@ def register(subparsers) -> None:
     exp.add_argument("--keypoint-skeleton", default=None, metavar="SKELETON",
                      help="name this skeleton's keypoint sites by their bare keypoint names, as the session's .trc "
                           "columns (default: every site is SKELETON:KEYPOINT)")
+    exp.add_argument("--no-muscles", action="store_true",
+                     help="leave the muscles out (the skeleton and markers only, for OpenSim before 4.5)")
     exp.set_defaults(func=_export)
 
     info = sub.add_parser("info", help="bodies, coordinates, muscles, mass, sites of a model file")
@@ -143,7 +145,8 @@ def _export(args) -> int:
                          f"{Path(args.out).suffix or 'no suffix'!r}", args.out)
     model = load_model_arg(args.file, osim=False)
     start = time.perf_counter()
-    export_osim(model, args.out, gravity=args.gravity, keypoint_skeleton=args.keypoint_skeleton)
+    export_osim(model, args.out, gravity=args.gravity, keypoint_skeleton=args.keypoint_skeleton,
+                muscles=not args.no_muscles)
     coupled = coupled_coordinates(model)
     extra = [n for n in coupled if n not in model.dependent_coordinates]
     links = len(link_bodies(model))
@@ -153,8 +156,16 @@ def _export(args) -> int:
     if extra:
         print(f"  {len(extra)} coupled coordinates exist only in the .osim (axis chains of fitted joints, e.g. "
               f"{extra[0]}); they are free to satisfy constraints: assembly sets them from the model's coordinates")
-    print("  muscles are NOT exported (takeoff stores muscle paths as fitted polynomials, not OpenSim path points); "
-          "no mesh geometry")
+    if model.muscles is None or args.no_muscles:
+        print("  no muscles" + (" (--no-muscles)" if model.muscles is not None else " (the model has none)")
+              + "; no mesh geometry")
+    else:
+        ms = model.muscles
+        blended = sum(p.blend is not None for p in ms.polynomials)
+        print(f"  {ms.n_muscles} muscles (DeGrooteFregly2016, rigid tendons) on FunctionBasedPath length functions of "
+              f"their coordinates, as takeoff's: {ms.n_muscles - blended} MultivariatePolynomialFunctions"
+              + (f", {blended} ExpressionBasedFunctions (paths blended between two polynomials)" if blended else "")
+              + "; they need OpenSim 4.5 or later (--no-muscles for an older one); no path points, no mesh geometry")
     return 0
 
 

@@ -17,8 +17,12 @@ Exported, exactly (same body poses, masses and inertias as the Pinocchio skeleto
   columns), the foot contact points as ``contact:<side>_<heel|met2|toe>``;
 - gravity (the ``gravity`` argument, else the model's).
 
-Not exported: muscles (takeoff stores muscle paths as fitted polynomials, not OpenSim path points), mesh
-geometry, contact forces / external loads, the joint fits' provenance (``import_report``).
+- the muscles (``osim_export_muscles``): DeGrooteFregly2016 muscles on ``FunctionBasedPath`` length polynomials
+  of the coordinates (takeoff keeps muscle paths as fitted polynomials, not path points), so OpenSim 4.5 or
+  later reads the file; ``muscles=False`` leaves them out.
+
+Not exported: path points and wrapping surfaces (takeoff has none), mesh geometry, contact forces / external
+loads, the joint fits' provenance (``import_report``).
 """
 from __future__ import annotations
 
@@ -298,8 +302,9 @@ def _check_name(name: str, what: str, path) -> None:
         raise ModelError(f"{what} name {name!r} is not valid in OpenSim (no spaces, \\ / * +)", path)
 
 
-def osim_text(model, gravity=None, keypoint_skeleton: str | None = None) -> str:
-    """The OpenSim 4 XML (``<OpenSimDocument Version="40000">``) of ``model``; gravity (3,) m/s^2 or the model's."""
+def osim_text(model, gravity=None, keypoint_skeleton: str | None = None, muscles: bool = True) -> str:
+    """The OpenSim 4 XML (``<OpenSimDocument Version="40000">``) of ``model``; gravity (3,) m/s^2 or the model's;
+    ``muscles``: with the model's muscles, if it has any (``osim_export_muscles``; they need OpenSim 4.5 or later)."""
     doc = model.document
     src = model.path or model.name
     g = np.asarray(model.gravity if gravity is None else gravity, dtype=float)
@@ -318,8 +323,10 @@ def osim_text(model, gravity=None, keypoint_skeleton: str | None = None) -> str:
     x.lines.append('<?xml version="1.0" encoding="UTF-8" ?>')
     x.open('OpenSimDocument Version="40000"')
     x.open("Model", _safe_name(model.name))
+    with_muscles = muscles and model.muscles is not None
     x.leaf("credits", "exported by takeoff.model.osim_export from "
-           + (str(model.path.name) if model.path is not None else model.name) + "; muscles not exported")
+           + (str(model.path.name) if model.path is not None else model.name)
+           + ("; muscles on FunctionBasedPath polynomials (OpenSim 4.5+)" if with_muscles else "; no muscles"))
     x.leaf("gravity", _vec(g))
     x.leaf("length_units", "meters")
     x.leaf("force_units", "N")
@@ -393,6 +400,11 @@ def osim_text(model, gravity=None, keypoint_skeleton: str | None = None) -> str:
         x.close("CoordinateCouplerConstraint")
     x.close("objects")
     x.close("ConstraintSet")
+    if muscles and model.muscles is not None:
+        from takeoff.model.osim_export_muscles import write_force_set
+
+        paths = {c: f"/jointset/{oj.name}/{c}" for oj in joints for c in oj.owned}
+        write_force_set(x, model.muscles, paths)
     # markers
     x.open("MarkerSet", "markerset")
     x.open("objects")
@@ -462,17 +474,19 @@ def _spatial_transform(x: _Xml, oj: _Joint, extras: dict) -> None:
     x.close("SpatialTransform")
 
 
-def export_osim(model, path: str | Path, gravity=None, keypoint_skeleton: str | None = None) -> Path:
+def export_osim(model, path: str | Path, gravity=None, keypoint_skeleton: str | None = None,
+                muscles: bool = True) -> Path:
     """Write ``model`` as an OpenSim 4 ``.osim`` file (atomically) and return its path.
 
     gravity: (3,) m/s^2 in ground axes (None: ``model.gravity``). keypoint_skeleton: name that skeleton's
     keypoint sites by their bare keypoint names (the columns of the session's ``.trc``); the others are
-    ``skeleton:keypoint``. Muscles are not exported (module doc).
+    ``skeleton:keypoint``. muscles: with the model's muscles (module doc; False: the skeleton only).
     """
     p = Path(path)
     if p.suffix.lower() != ".osim":
         raise InputError(f"an OpenSim model file must end in .osim, found {p.suffix or 'no suffix'!r}", p)
-    return atomic_write_text(p, osim_text(model, gravity=gravity, keypoint_skeleton=keypoint_skeleton))
+    return atomic_write_text(p, osim_text(model, gravity=gravity, keypoint_skeleton=keypoint_skeleton,
+                                          muscles=muscles))
 
 
 __all__ = ["export_osim", "osim_text", "marker_points", "coupled_coordinates", "link_bodies",
@@ -524,7 +538,9 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
     whole-body CoM (m), and OpenSim's InverseDynamicsSolver (no external loads, random q, qd, qdd) against
     takeoff's inverse dynamics (per takeoff coordinate). Returns the max errors: body_position_m,
     body_rotation_rad, com_m, mass_kg, id_moment_nm (rotational coordinates), id_force_n (translational), id_abs
-    (either), id_rel (id_abs / max(1, max |tau|) per pose), n_poses, body_position_by_body_m (body -> max)."""
+    (either), id_rel (id_abs / max(1, max |tau|) per pose), n_poses, body_position_by_body_m (body -> max); with
+    muscles in the file, their lengths and moment arms against takeoff's (muscle_length_m, muscle_moment_arm_m, the
+    muscles' forces left out of the ID)."""
     import opensim as osim
     import pinocchio as pin
 
@@ -532,6 +548,9 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
 
     g = np.asarray(model.gravity if gravity is None else gravity, dtype=float)
     om = osim.Model(str(osim_path))
+    om_muscles = om.getMuscles()
+    for i in range(om_muscles.getSize()):      # the ID below compares the skeleton's dynamics alone
+        om_muscles.get(i).set_appliesForce(False)
     state = om.initSystem()
     cs = om.getCoordinateSet()
     coords = {cs.get(i).getName(): cs.get(i) for i in range(cs.getSize())}
@@ -567,6 +586,10 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
     pm, data = model.pin_model, model.create_data()
     err = {"body_position_m": 0.0, "body_rotation_rad": 0.0, "com_m": 0.0, "id_abs": 0.0, "id_rel": 0.0,
            "id_moment_nm": 0.0, "id_force_n": 0.0}
+    ms = model.muscles if om_muscles.getSize() else None
+    if ms is not None:
+        err.update(muscle_length_m=0.0, muscle_moment_arm_m=0.0, muscles=om_muscles.getSize())
+        ms_cols = [names.index(c) for c in ms.coordinate_names]
     rot = np.array([t == "rotation" for t in model.coordinate_types])
     by_body: dict[str, float] = {}
     bodies = om.getBodySet()
@@ -588,6 +611,8 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
             by_body[b] = max(by_body.get(b, 0.0), e)
             err["body_rotation_rad"] = max(err["body_rotation_rad"],
                                            float(np.linalg.norm(pin.log3(ref.rotation.T @ R))))
+        if ms is not None:
+            _muscle_errors(err, ms, om_muscles, coords, state, q[ms_cols])
         com = om.calcMassCenterPosition(state)
         com = np.array([com.get(i) for i in range(3)])
         err["com_m"] = max(err["com_m"], float(np.abs(com - pin.centerOfMass(pm, data, q)).max()))
@@ -605,3 +630,16 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
     err["n_poses"] = len(poses)
     err["body_position_by_body_m"] = by_body
     return err
+
+
+def _muscle_errors(err: dict, ms, om_muscles, coords: dict, state, q_muscles: np.ndarray) -> None:
+    """Update err's muscle_length_m and muscle_moment_arm_m (max |OpenSim - takeoff|) at the state's pose
+    (``q_muscles``: the muscle set's coordinates); the state realised to position at least."""
+    lengths, arms = ms.evaluate(q_muscles)
+    for i in range(om_muscles.getSize()):
+        mu = om_muscles.get(i)
+        k = ms.index(mu.getName())
+        err["muscle_length_m"] = max(err["muscle_length_m"], abs(mu.getLength(state) - lengths[k]))
+        for j in ms.polynomials[k].spanned:
+            arm = mu.computeMomentArm(state, coords[ms.coordinate_names[j]])
+            err["muscle_moment_arm_m"] = max(err["muscle_moment_arm_m"], abs(arm - arms[k, j]))

@@ -30,6 +30,33 @@ def test_opensim_kinematics_mass_com_and_inverse_dynamics(which, request, tmp_pa
     assert err["body_position_m"] < 3e-9 and err["body_rotation_rad"] < 1e-9
     assert err["com_m"] < 1e-9
     assert err["id_rel"] < 1e-6
+    # the muscles on FunctionBasedPaths (302; 14 blended ones as ExpressionBasedFunctions): OpenSim's lengths and
+    # moment arms (-dl/dq of the exported functions) are takeoff's (measured 7.5e-10 m and 9.7e-10 m)
+    assert err["muscles"] == model.muscles.n_muscles == 302
+    assert err["muscle_length_m"] < 1e-8 and err["muscle_moment_arm_m"] < 1e-8
+
+
+def test_opensim_polynomial_term_order():
+    """osim_export_muscles writes coefficients in MultivariatePolynomialFunction's own term order: each term's
+    value at x = (2, 3, 5, 7, 11, 13) is the product of those primes to its exponents."""
+    import opensim as osim
+
+    from takeoff.model.osim_export_muscles import opensim_term_exponents
+
+    primes = np.array([2.0, 3.0, 5.0, 7.0, 11.0, 13.0])
+    for dim, order in ((1, 4), (3, 2), (4, 6), (6, 5)):
+        f = osim.MultivariatePolynomialFunction()
+        f.setDimension(dim)
+        f.setOrder(order)
+        terms = opensim_term_exponents(dim, order)
+        f.setCoefficients(osim.Vector(len(terms), 0.0))
+        x = osim.Vector(dim, 0.0)
+        for k in range(dim):
+            x.set(k, primes[k])
+        got = f.getTermValues(x)
+        assert got.size() == len(terms)
+        want = np.prod(primes[:dim][None, :] ** terms, axis=1)
+        assert np.allclose([got.get(i) for i in range(got.size())], want, rtol=1e-12, atol=0)
 
 
 def test_opensim_assembly_recovers_coupled_coordinates(default_model, tmp_path):
