@@ -149,10 +149,11 @@ def check_grf_span(t_grf, loads, time, mapping, path, *, motion="the motion", mo
     labels = {body: f"plate {', '.join(k for k, b in plates.items() if b == body)} (--grf-map to {body})"
               for body in loads}
     for msg in check_grf_for_motion(t_grf, loads, time, path, motion, labels=labels, model=model, q=q):
-        _warn(path, msg)
+        print_file_warning(path, msg)
 
 
-def _warn(path, msg: str) -> None:
+def print_file_warning(path, msg: str) -> None:
+    """Print ``warning: <file>: <message>`` to stderr (a CLI's warning about one of its input files)."""
     print(f"warning: {path}: {msg}", file=sys.stderr)
 
 
@@ -191,7 +192,7 @@ def run_id(args) -> int:
     from takeoff.kinematics.cli import load_any_model
 
     model = load_any_model(args.model)
-    time, q = read_motion(args.motion, model, warn=lambda msg: _warn(args.motion, msg))
+    time, q = read_motion(args.motion, model, warn=lambda msg: print_file_warning(args.motion, msg))
     for flag, what, value in (("--upper-body-cutoff", "upper-body cutoff", args.upper_body_cutoff),
                               ("--upper-body-push-cutoff", "upper-body push cutoff", args.upper_body_push_cutoff)):
         if value is not None:
@@ -222,7 +223,7 @@ def run_id(args) -> int:
     measured = None
     if args.grf:
         args.grf_map = sides_to_bodies(args.grf_map, model)
-        t_grf, loads = read_grf_mot(args.grf, args.grf_map, warn=lambda msg: _warn(args.grf, msg))
+        t_grf, loads = read_grf_mot(args.grf, args.grf_map, warn=lambda msg: print_file_warning(args.grf, msg))
         for body in loads:
             if body not in model.body_names:
                 raise InputError(f"--grf-map body {body!r} is not a body of the model "

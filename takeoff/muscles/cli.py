@@ -208,10 +208,6 @@ def read_id_table(path, model, time):
     return tau
 
 
-def _warn(path, msg: str) -> None:
-    print(f"warning: {path}: {msg}", file=sys.stderr)
-
-
 def run_so(args) -> int:
     """Errors (TakeoffError) go to the CLI's main, which prints ``takeoff so: error: ...`` and returns 1."""
     return _run(args)
@@ -229,10 +225,12 @@ def _run(args) -> int:
                   [*model_input_paths(args.model), args.motion, args.id_table, args.grf])
     if args.filter_hz < 0:
         raise InputError(f"--filter-hz must not be negative (0: no filter); got {args.filter_hz:g}")
+    from takeoff.dynamics.cli import print_file_warning
+
     model = load_model_arg(args.model, osim=False)
     model.require_muscles()
     # filter the whole motion, then keep the window
-    time, q = read_motion(model, args.motion, None, None, warn=lambda msg: _warn(args.motion, msg))
+    time, q = read_motion(model, args.motion, None, None, warn=lambda msg: print_file_warning(args.motion, msg))
     q_f, qd, qdd = derivatives(q, time, args.filter_hz if args.filter_hz > 0 else None)
     keep = np.ones(time.shape[0], bool)
     if args.start is not None:
@@ -253,7 +251,7 @@ def _run(args) -> int:
         except ImportError as exc:
             raise InputError(f"--grf needs takeoff.dynamics.inverse_dynamics, unavailable ({exc}); use --id") from None
         grf = read_grf(args.grf, parse_grf_map(args.grf_map), time, motion=args.motion, model=model, q=q_f,
-                       warn=lambda msg: _warn(args.grf, msg))
+                       warn=lambda msg: print_file_warning(args.grf, msg))
         tau = inverse_dynamics(model, q_f, qd, qdd, grf=grf).generalized_forces
     out = Path(args.out)
     for name in ("activations.sto", "forces.sto", "reserves.sto"):

@@ -64,17 +64,23 @@ def takeoff_velocity(r: JumpResult) -> dict[str, float]:
             "angle_deg": float(np.degrees(np.arctan2(v[1], v[0])))}
 
 
-
 FLIGHT_WINDOW_S = 0.10   # s after release over which the take-off's angular momentum is taken
 
 
-def flight_window(r: JumpResult, window_s: float = FLIGHT_WINDOW_S) -> np.ndarray:
-    """Frame indices of the first ``window_s`` of the flight (after the release frame); empty without a release or
-    flight frames."""
-    if r.release_index is None:
+def flight_frames(time: np.ndarray, release: int | None, window_s: float = FLIGHT_WINDOW_S) -> np.ndarray:
+    """Frame indices of the first ``window_s`` of the flight: after the ``release`` frame of ``time`` (n,) s, up to
+    ``window_s`` after it; empty without a release or flight frames."""
+    if release is None:
         return np.zeros(0, dtype=int)
-    k = np.arange(r.release_index + 1, r.n_frames)
-    return k[r.time[k] - r.time[r.release_index] <= window_s + 1e-9]
+    time = np.asarray(time, dtype=float)
+    k = np.arange(release + 1, len(time))
+    return k[time[k] - time[release] <= window_s + 1e-9]
+
+
+def knee_rate(knee_rad: np.ndarray, time: np.ndarray) -> np.ndarray:
+    """(n,) deg/s: the rate of an inner knee angle (rad, (n,)); positive = extending. NaN under 3 frames."""
+    knee = np.degrees(np.asarray(knee_rad, dtype=float))
+    return np.gradient(knee, time) if len(knee) > 2 else np.full(len(knee), np.nan)
 
 
 END_EDGE_FRAMES = 2      # the clip's last frames, where the low-pass's edge bends the motion, are left out
@@ -93,7 +99,7 @@ def takeoff_rotation(r: JumpResult) -> dict[str, float]:
            "frames": 0}
     if r.angular_momentum is None or r.rotation_rate is None:
         return out
-    k = flight_window(r)
+    k = flight_frames(r.time, r.release_index)
     k = k[k < r.n_frames - END_EDGE_FRAMES]
     h_k = -r.angular_momentum[k, 2]
     k = k[np.isfinite(h_k)]
@@ -118,8 +124,7 @@ def _trunk_to_table_deg(r: JumpResult) -> np.ndarray:
 
 def knee_extension_velocity(r: JumpResult) -> np.ndarray:
     """(n,) deg/s: the rate of the posture knee angle (inner, mean of both legs); positive = extending."""
-    knee = np.degrees(r.posture_angles["knee"])
-    return np.gradient(knee, r.time) if r.n_frames > 2 else np.full(r.n_frames, np.nan)
+    return knee_rate(r.posture_angles["knee"], r.time)
 
 
 def takeoff_kinematics(r: JumpResult, flight_s: float = FLIGHT_WINDOW_S) -> dict[str, float]:
@@ -160,11 +165,9 @@ def kinematic_figures(time: np.ndarray, posture: dict[str, np.ndarray], com_x: n
     n = len(time)
     rel = release if release is not None else n - 1
     knee = np.degrees(np.asarray(posture["knee"], dtype=float))
-    rate = np.gradient(knee, time) if n > 2 else np.full(n, np.nan)
-    end = rel
-    if release is not None:
-        end = int(np.searchsorted(time, time[rel] + flight_s + 1e-9, side="right")) - 1
-    window = rate[: end + 1]
+    rate = knee_rate(posture["knee"], time)
+    flight = flight_frames(time, release, flight_s)
+    window = rate[: (flight[-1] if flight.size else rel) + 1]
     trunk = np.full(n, np.nan) if trunk_deg is None else np.asarray(trunk_deg, dtype=float)
     out = {"release_knee_deg": float(knee[rel]),
            "release_hip_deg": float(np.degrees(posture["trunk_thigh"][rel])),

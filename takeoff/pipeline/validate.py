@@ -51,16 +51,15 @@ def _subset(result, keep: np.ndarray):
 def _angular_momentum_errors(result, truth: dict, contact: np.ndarray) -> dict:
     """Forward angular momentum errors (kg m^2/s) on the table (RMS) and at take-off (result - truth); the truth
     indexed by the result's frames."""
-    from takeoff.outputs.figures import FLIGHT_WINDOW_S, takeoff_rotation
+    from takeoff.outputs.figures import flight_frames, takeoff_rotation
 
     if "angular_momentum" not in truth or result.angular_momentum is None:
         return {"angular_momentum_kgm2_s": float("nan"), "takeoff_angular_momentum_error_kgm2_s": float("nan")}
     n = len(contact)
     h_true = truth["angular_momentum"][:n, 2]
     on = np.flatnonzero(contact)
-    after = truth["time"][:n] - truth["time"][on[-1]] if on.size else np.full(n, np.nan)
-    flight = (after > 1e-9) & (after <= FLIGHT_WINDOW_S + 1e-9)
-    true_takeoff = -float(np.median(h_true[flight])) if flight.sum() >= 2 else float("nan")
+    flight = flight_frames(truth["time"][:n], int(on[-1]) if on.size else None)
+    true_takeoff = -float(np.median(h_true[flight])) if len(flight) >= 2 else float("nan")
     return {"angular_momentum_kgm2_s": _rms((h_true - result.angular_momentum[:n, 2])[contact]),
             "takeoff_angular_momentum_error_kgm2_s": takeoff_rotation(result)["forward_kgm2_s"] - true_takeoff}
 
