@@ -41,17 +41,6 @@ def opensim_term_exponents(dimension: int, order: int) -> np.ndarray:
     return np.array(out, dtype=np.int64).reshape(-1, dimension)
 
 
-def design_matrix(q: np.ndarray, terms: np.ndarray) -> np.ndarray:
-    """(n, n_terms): prod_j q[:, j] ** terms[k, j], from each coordinate's powers (q (n, d), terms (n_terms, d))."""
-    q = np.asarray(q, dtype=float)
-    order = int(terms.max(initial=0))
-    powers = q[:, :, None] ** np.arange(order + 1)[None, None, :]          # (n, d, order + 1)
-    A = np.ones((len(q), len(terms)))
-    for j in range(terms.shape[1]):
-        A *= powers[:, j, terms[:, j]]
-    return A
-
-
 @lru_cache(maxsize=4096)
 def _expansion(exponents: bytes, n_spanned: int, centre: bytes, scale: bytes, order: int) -> np.ndarray:
     """(n_opensim_terms, n_terms): the linear map from a polynomial's coefficients in x = (q - centre) / scale
@@ -88,8 +77,10 @@ class PathFunction:
 
     def evaluate(self, q_spanned: np.ndarray) -> np.ndarray:
         """(n,) m: the length at (n, d) values of ``coordinates``."""
+        from takeoff.model.muscle_fit import design_matrices
+
         q_spanned = np.asarray(q_spanned, dtype=float)
-        A = design_matrix(q_spanned, opensim_term_exponents(len(self.coordinates), self.order))
+        A = design_matrices(q_spanned, opensim_term_exponents(len(self.coordinates), self.order))[0]
         if self.blend is None:
             return A @ self.coefficients
         j, at, width = self.blend
