@@ -143,7 +143,7 @@ def read_grf(path, mapping: dict[str, str], time: np.ndarray, *, motion=None, mo
     when the file does not cover ``time`` (``takeoff.dynamics.grf_files.check_grf_for_motion``, naming the
     ``motion`` file); ``warn`` (a callable taking one message) is told of plates and columns left out, of a GRF
     without load over the motion and (with ``model`` and ``q`` (n, nq) at ``time``) of loads far from the feet."""
-    from takeoff.dynamics.grf_files import check_grf_for_motion, grf_column_warnings
+    from takeoff.dynamics.grf_files import check_grf_for_motion, grf_column_warnings, resample_loads
     from takeoff.errors import InputError
     from takeoff.opensim_files import read_storage
     from takeoff.results import FootLoad
@@ -175,10 +175,8 @@ def read_grf(path, mapping: dict[str, str], time: np.ndarray, *, motion=None, mo
                                  hint="; or analyse part of the motion with --start/--end")
     for msg in msgs if warn is not None else ():
         warn(msg)
-    # np.interp holds the edge values within the check's tolerance past the GRF's ends
-    return {side: FootLoad(*(np.column_stack([np.interp(time, table.time, a[:, k]) for k in range(3)])
-                             for a in (ld.force, ld.point, ld.moment)))
-            for side, ld in raw.items()}
+    # the edge values held within the check's tolerance past the GRF's ends (as takeoff id)
+    return resample_loads(table.time, raw, np.clip(time, table.time[0], table.time[-1]))
 
 
 def read_id_table(path, model, time):
