@@ -535,13 +535,17 @@ def apply_offsets(series: Mapping[str, KeypointSeries], offsets: Mapping[str, fl
 
 
 def refine_offsets_by_reprojection(series: dict, cameras: dict, offsets: dict, reference: str,
-                                   search_frames: float = 5.0) -> dict[str, float]:
+                                   search_frames: float = 5.0, max_search_frames: float | None = None
+                                   ) -> dict[str, float]:
     """Sub-frame camera offsets from the 3D consistency of the triangulation: for each camera, the offset
-    (within ``search_frames`` of its first estimate: a coarse grid, then a bounded 1-D search) that minimises
+    (a coarse grid within ``search_frames`` of its first estimate, then a bounded 1-D search) that minimises
     the mean squared reprojection error of the keypoints triangulated from that camera and the reference.
     At 24 m/s a 0.1-frame error (120 fps) moves a point by 2 cm, which two views disagree on, so this pins
     the offset down more finely than the 2D signals do, and it recovers from a cross-correlation that locked
-    onto the wrong peak (a camera filming the athlete head-on sees little vertical image motion)."""
+    onto the wrong peak (a camera filming the athlete head-on sees little vertical image motion). Where the
+    grid's best offset is at its end, the grid goes on that way, ``search_frames`` at a time, up to
+    ``max_search_frames`` (default 3 x ``search_frames``) from the first estimate: a cross-correlation can be
+    further off than one window (a side camera at 0.45 peak correlation: 7.3 frames)."""
     import calibration
     from scipy.optimize import minimize_scalar
 
@@ -559,9 +563,19 @@ def refine_offsets_by_reprojection(series: dict, cameras: dict, offsets: dict, r
             return float(np.nanmean(e ** 2)) if np.isfinite(e).sum() > 20 else 1e12
 
         start = best[cam]
-        grid = start + np.arange(-search_frames, search_frames + 1e-9, 0.5)
+        limit = 3 * search_frames if max_search_frames is None else max_search_frames
+        grid = list(start + np.arange(-search_frames, search_frames + 1e-9, 0.5))
         costs = [cost(o) for o in grid]
-        k = int(np.argmin(costs))
+        while True:
+            k = int(np.argmin(costs))
+            side = -1 if k == 0 else 1 if k == len(grid) - 1 else 0
+            room = limit - abs(grid[k] - start)
+            steps = np.arange(0.5, min(search_frames, room) + 1e-9, 0.5)
+            if side == 0 or steps.size == 0:
+                break
+            more = [grid[k] + side * d for d in steps]
+            grid = grid + more if side > 0 else more[::-1] + grid
+            costs = costs + [cost(o) for o in more] if side > 0 else [cost(o) for o in more[::-1]] + costs
         res = minimize_scalar(cost, bounds=(grid[k] - 0.5, grid[k] + 0.5), method="bounded",
                               options={"xatol": 0.005})
         best[cam] = float(res.x) if res.fun <= costs[k] else float(grid[k])

@@ -167,3 +167,18 @@ def test_xcorr_offsets_improve_triangulation(demo, pose2sim_demo):
     none = exclusions({c: 0.0 for c in demo})
     synced = exclusions(synchronise(demo, "xcorr"))
     assert synced[0] < 0.9 * none[0] and synced[1] < none[1]     # 1838 vs 2104 exclusions, 9.99 vs 10.17 px
+
+
+def test_reprojection_refinement_goes_past_its_first_window():
+    """A 2D estimate 8 frames off (a side camera's cross-correlation can be 7 off): the 3D refinement walks on
+    past its 5-frame window to the true lag, and says where it stopped when held to the window."""
+    from takeoff.sync import refine_offsets_by_reprojection
+
+    cams, series = _calibrated_scene(lags=(0.0, 3.4))
+    far = refine_offsets_by_reprojection(series, cams, {"camL": 0.0, "camR": 11.4}, "camL", search_frames=5.0)
+    assert far["camR"] == pytest.approx(3.4, abs=0.05)
+    held = refine_offsets_by_reprojection(series, cams, {"camL": 0.0, "camR": 11.4}, "camL", search_frames=5.0,
+                                          max_search_frames=5.0)
+    assert held["camR"] == pytest.approx(6.4, abs=0.5)
+    near = refine_offsets_by_reprojection(series, cams, {"camL": 0.0, "camR": 2.0}, "camL", search_frames=5.0)
+    assert near["camR"] == pytest.approx(3.4, abs=0.05)

@@ -176,6 +176,7 @@ def stage_cameras(session: Session, cache: StageCache):
 
 
 SYNC_SEARCH_FRAMES = 5.0   # the 3D refinement searches this far (frames) either side of the 2D method's offset
+SYNC_SEARCH_MAX_FRAMES = 15.0   # ... and on, where its best is at the end of that window, up to this far
 
 
 def stage_sync(session: Session, jump: JumpSpec, series: dict, cameras: dict):
@@ -198,7 +199,8 @@ def stage_sync(session: Session, jump: JumpSpec, series: dict, cameras: dict):
     report = synchronise_report(series, p.sync, **kwargs)
     if p.sync != "fixed" and p.extra.get("refine_sync", True):
         refined = refine_offsets_by_reprojection(series, cameras, report.offsets, report.reference,
-                                                 search_frames=SYNC_SEARCH_FRAMES)
+                                                 search_frames=SYNC_SEARCH_FRAMES,
+                                                 max_search_frames=SYNC_SEARCH_MAX_FRAMES)
         quality = {**report.quality, "first_estimate_frames": dict(report.offsets)}
         report = replace(report, offsets=refined, method=f"{report.method}+reprojection", quality=quality)
     n_out = min(s.n_frames for s in series.values())
@@ -213,7 +215,8 @@ def stage_calibration_check(session: Session, synced: dict, cameras: dict) -> di
     much the reprojection error would fall then (``calibration.refine_orientations``; the cameras used are not
     changed). A fall of more than 10 % flags the calibration: a camera moved since it was calibrated.
     Measured on the synthetic take-off (3 and 4 cameras, 2 seeds): cameras as calibrated 0-2 %; every camera
-    nudged by 0.1 deg after calibration 10-54 %, by 0.2 deg 28-71 %, by 0.5 deg 58-78 %. None below 3
+    nudged by 0.1 deg after calibration 10-54 %, by 0.2 deg 28-71 %, by 0.5 deg 58-78 % (or refused: a camera
+    would turn by more than 3 deg). None below 3
     cameras (the reprojection error cannot tell there, see ``calibration.refine``)."""
     import calibration
     from takeoff.errors import CalibrationError
@@ -562,7 +565,7 @@ def process_jump(job: JumpJob) -> dict:
                          qc.off_force_length_warning(so.off_force_length() if so is not None else {}, n),
                          qc.undetermined_warning(sd_median),
                          qc.sync_warning(sync_report.offsets, sync_report.quality.get("first_estimate_frames"),
-                                         SYNC_SEARCH_FRAMES),
+                                         SYNC_SEARCH_MAX_FRAMES),
                          qc.fit_warning(float(np.nanmean(ik.rmse))),
                          qc.release_warning(rel, n, fps),
                          qc.before_table_warning(np.column_stack([est.grf[s].point[:, 0] for s in ("right", "left")]),
