@@ -43,15 +43,16 @@ def test_truth_grf_balances_the_motion(truth):
     assert 1.8 < normal[contact].max() < 2.6                    # a take-off push, not a landing
     assert np.all(normal[contact] >= 0.0)                       # the table pushes, never pulls
     design = t["normal_force_design"] / bw
-    aero_normal = t["aero_total"][:, 1] / bw
-    assert np.abs(normal + aero_normal - design)[contact].max() < 0.01   # the motion follows the designed N(t)
+    assert np.abs(normal - design)[contact].max() < 0.01         # the motion follows the designed table force
     assert np.abs(t["residual_force"][contact]).max() < 10.0    # N: Newton's law holds with GRF + aero + gravity
-    # N·m: the CoP on the skis balances the pitch moment, except in the last two contact frames (~10 ms), where
-    # the extension speeds up (H'(u) falls at full extension) and the CoP would lie beyond the ski
-    inner = contact.copy()
-    inner[np.flatnonzero(contact)[-2:]] = False
-    assert np.abs(t["residual_moment"][inner]).max() < 1.0
+    # N·m: a CoP under the boot balances the pitch moment up to release (the trunk takes the last ~20 ms, where
+    # the normal force falls to zero while the legs still extend)
+    assert np.abs(t["residual_moment"][contact]).max() < 1.0
+    met2 = np.array([site_positions(model, model.create_data(), q, ["contact:right:met2"])[0] for q in t["q"]])
+    lever = (t["grf_right_point"] - met2)[contact][:, 0]
+    assert -0.26 < lever.min() and lever.max() < 0.06
     assert np.abs(t["residual_force"][~contact]).max() < 10.0   # ballistic flight
+    assert np.abs(t["residual_moment"][~contact]).max() < 2.0   # the pitch follows the aerodynamic moment
     speed = t["speed"][int(t["release_index"])]
     assert 23.0 < speed < 25.5
     vy = t["com_velocity"][int(t["release_index"]), 1]
@@ -64,8 +65,24 @@ def test_posture_follows_the_spec(truth):
     knee = np.degrees(t["q"][:, i])
     spec = motion.spec
     assert knee[0] == pytest.approx(spec.knee_flexion_deg[0], abs=0.5)
-    # the last contact frame is half a frame (4 ms) before release, while the knee extends at ~1000 deg/s
-    assert knee[int(t["release_index"])] == pytest.approx(spec.knee_flexion_deg[1], abs=8)
+    # the last contact frame is half a frame (4 ms) before release, while the knee extends at ~800 deg/s
+    assert knee[int(t["release_index"])] == pytest.approx(spec.knee_flexion_deg[1], abs=5)
+
+
+def test_the_extension_goes_on_smoothly_into_the_flight(truth):
+    """No joint stops dead at release: the knee's extension velocity is continuous there, peaks within a frame
+    or two of it and then slows over several frames (it went from 1180 deg/s to rest in two frames before)."""
+    model, motion, t = truth
+    i = list(t["coordinate_names"]).index("knee_angle_r")
+    rate = -np.degrees(t["qd"][:, i])
+    rel = int(t["release_index"])
+    assert 500 < rate[rel] < 1000 and abs(rate[rel + 1] - rate[rel]) < 0.25 * rate[rel]
+    assert int(np.argmax(rate)) in (rel - 1, rel, rel + 1, rel + 2)
+    assert rate[rel + 3] > 0.4 * rate.max() and rate[rel + 8] < 0.3 * rate.max()
+    T = motion.release_time        # the acceleration is continuous at release (each side extrapolated to it)
+    qdd = motion.derivatives(T + np.array([-1.5e-3, -0.5e-3, 0.5e-3, 1.5e-3]))[2][:, i]
+    before, after = 2 * qdd[1] - qdd[0], 2 * qdd[2] - qdd[3]
+    assert abs(after - before) < 0.15 * abs(before)
     drag = -t["aero_total"][:, 0]
     assert 40 < drag[0] < 80 and 80 < drag[int(t["release_index"])] < 130
 

@@ -20,8 +20,9 @@ def clip_times(motion, fps: float) -> np.ndarray:
 
 
 def build_motion(model, spec, athlete, density: float, db=None):
-    """The take-off motion with the database's aerodynamic force along its own path (two passes: a first
-    motion with a constant force gives the posture and speed history, the second uses the loads of the first)."""
+    """The take-off motion with the database's aerodynamic force and pitch moment about the CoM along its own
+    path (two passes: a first motion with a constant force gives the posture and speed history, the second uses
+    the loads of the first)."""
     import aero_db
 
     from takeoff.pipeline.aero_stage import aerodynamic_loads
@@ -31,13 +32,18 @@ def build_motion(model, spec, athlete, density: float, db=None):
     first = TakeoffMotion(model, spec)
     ts = np.linspace(0.0, first.duration, 41)
     q, qd, _ = first.derivatives(ts)
-    loads, *_ = aerodynamic_loads(model, q, qd, db, athlete.height_m, density)
-    total = np.nansum(np.stack([p.force for p in loads.parts.values()], axis=1), axis=1)   # (41, 3)
+    loads, _, c, _ = aerodynamic_loads(model, q, qd, db, athlete.height_m, density)
+    parts = list(loads.parts.values())
+    total = np.nansum(np.stack([p.force for p in parts], axis=1), axis=1)   # (41, 3)
+    pitch = np.nansum([np.cross(p.point - c, p.force)[:, 2] + p.moment[:, 2] for p in parts], axis=0)  # (41,)
 
     def aero_force(t: float) -> np.ndarray:
         return np.array([np.interp(t, ts, total[:, k]) for k in range(3)])
 
-    return TakeoffMotion(model, spec, aero_force=aero_force)
+    def aero_moment(t: float) -> float:
+        return float(np.interp(t, ts, pitch))
+
+    return TakeoffMotion(model, spec, aero_force=aero_force, aero_moment=aero_moment)
 
 
 def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoint_names, density: float,
@@ -58,9 +64,10 @@ def jump_truth(model, motion, athlete, times: np.ndarray, skeleton: str, keypoin
     table = TableFrame.from_degrees(motion.spec.table_inclination_deg, edge_x=0.0)
     contact = np.repeat((times <= motion.release_time + 1e-9)[:, None], 2, axis=1)
     body_loads = list(loads.parts.values())
-    # the skis carry the load anywhere along their length: the true CoP is wherever the motion needs it
+    # the true CoP is where the motion's pitch balance puts it (under the boot: takeoff.synthetic.motion), down to
+    # the last instant of contact
     est = estimate_grf(model, q, qd, qdd, times, "iterative", table, MU, contact=contact, body_loads=body_loads,
-                       cop="balance")
+                       cop="balance", cop_min_normal=1e-3)
     grf, id_result = est.grf, est.id_result
     out = {
         "time": times, "q": q, "qd": qd, "qdd": qdd, "coordinate_names": np.array(model.coordinate_names),
