@@ -543,9 +543,11 @@ def refine_offsets_by_reprojection(series: dict, cameras: dict, offsets: dict, r
     At 24 m/s a 0.1-frame error (120 fps) moves a point by 2 cm, which two views disagree on, so this pins
     the offset down more finely than the 2D signals do, and it recovers from a cross-correlation that locked
     onto the wrong peak (a camera filming the athlete head-on sees little vertical image motion). Where the
-    grid's best offset is at its end, the grid goes on that way, ``search_frames`` at a time, up to
-    ``max_search_frames`` (default 3 x ``search_frames``) from the first estimate: a cross-correlation can be
-    further off than one window (a side camera at 0.45 peak correlation: 7.3 frames)."""
+    grid's best offset is at its end and the cost still falls there, the grid goes on that way,
+    ``search_frames`` at a time, up to ``max_search_frames`` (default 3 x ``search_frames``, at least
+    ``search_frames``) from the first estimate: a cross-correlation can be further off than one window (a side
+    camera at 0.45 peak correlation: 7.3 frames). A camera with too few points to triangulate anywhere in the
+    window keeps its first estimate."""
     import calibration
     from scipy.optimize import minimize_scalar
 
@@ -563,20 +565,21 @@ def refine_offsets_by_reprojection(series: dict, cameras: dict, offsets: dict, r
             return float(np.nanmean(e ** 2)) if np.isfinite(e).sum() > 20 else 1e12
 
         start = best[cam]
-        limit = 3 * search_frames if max_search_frames is None else max_search_frames
+        limit = max(3 * search_frames if max_search_frames is None else max_search_frames, search_frames)
         grid = list(start + np.arange(-search_frames, search_frames + 1e-9, 0.5))
         costs = [cost(o) for o in grid]
-        while True:
+        if min(costs) >= 1e12:     # too few points triangulate anywhere in the window: keep the first estimate
+            continue
+        while True:    # on past an end that is the best and still falling (not a flat or failed cost)
             k = int(np.argmin(costs))
             side = -1 if k == 0 else 1 if k == len(grid) - 1 else 0
-            room = limit - abs(grid[k] - start)
-            steps = np.arange(0.5, min(search_frames, room) + 1e-9, 0.5)
-            if side == 0 or steps.size == 0:
+            steps = np.arange(0.5, min(search_frames, limit - abs(grid[k] - start)) + 1e-9, 0.5)
+            if side == 0 or steps.size == 0 or len(grid) < 2 or not costs[k] < min(costs[k - side], 1e12):
                 break
             more = [grid[k] + side * d for d in steps]
             grid = grid + more if side > 0 else more[::-1] + grid
             costs = costs + [cost(o) for o in more] if side > 0 else [cost(o) for o in more[::-1]] + costs
-        res = minimize_scalar(cost, bounds=(grid[k] - 0.5, grid[k] + 0.5), method="bounded",
-                              options={"xatol": 0.005})
+        lo, hi = max(grid[k] - 0.5, start - limit), min(grid[k] + 0.5, start + limit)
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": 0.005})
         best[cam] = float(res.x) if res.fun <= costs[k] else float(grid[k])
     return best

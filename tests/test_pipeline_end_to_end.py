@@ -26,25 +26,27 @@ def validation(tmp_path_factory):
 
 def test_validation_errors_stay_at_their_measured_level(validation):
     """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 4.1 %) and joint angles <= 3 deg
-    (measured 2.60 deg); moments and activations guarded at their measured level (0.85 N·m/kg, 0.19)."""
+    (measured 2.56 deg); moments, activations and the CoP guarded near their measured level (0.33 N·m/kg, 0.09,
+    23 mm)."""
     (key, e), = validation["jumps"].items()
     assert "error" not in e, e
     assert e["grf_pct_bw"] <= 10.0, e
     assert e["joint_angles_deg"] <= 3.0, e
-    assert e["joint_moments_nm_per_kg"] < 1.2, e
-    assert e["activations_rms"] < 0.3, e
+    assert e["joint_moments_nm_per_kg"] < 0.6, e
+    assert e["activations_rms"] < 0.2, e
+    assert e["cop_mm"] < 50.0, e
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0
     assert abs(e["release_frame_error"]) <= 1
-    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.80, at take-off +0.41 of 23.9
+    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.46, at take-off -0.36 of 5.1
     assert e["angular_momentum_kgm2_s"] < 2.0
     assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 1.5
-    # the knee at release (measured +4.4 deg) and the push's duration (+0.042 s); the peak knee extension velocity
-    # reads 30 % low (22-40 % over 18 jumps): the synthetic extension speeds up to 1180 deg/s in its last frames,
-    # which the low-pass rounds off. A guard on that known bias, not an accuracy claim
+    # the knee at release (measured +3.8 deg) and the push's duration (+0.042 s); the peak knee extension velocity
+    # reads 20 % low (11-29 % over 18 jumps): the truth's knee extends fastest, ~900 deg/s, at the edge, and the
+    # low-pass rounds that peak off. A guard on that known bias
     assert abs(e["release_knee_angle_error_deg"]) < 8.0
     assert abs(e["push_duration_error_s"]) < 0.08
-    assert -42.0 < e["peak_knee_velocity_error_pct"] < -18.0
+    assert -35.0 < e["peak_knee_velocity_error_pct"] < -5.0
 
 
 def test_no_joint_moment_or_reserve_spikes_around_the_release(validation):

@@ -182,3 +182,5 @@ def test_reprojection_refinement_goes_past_its_first_window():
     assert held["camR"] == pytest.approx(6.4, abs=0.5)
     near = refine_offsets_by_reprojection(series, cams, {"camL": 0.0, "camR": 2.0}, "camL", search_frames=5.0)
     assert near["camR"] == pytest.approx(3.4, abs=0.05)
+    few = {c: replace(s, data=s.data[:8]) for c, s in series.items()}     # 16 points: no cost anywhere
+    assert refine_offsets_by_reprojection(few, cams, {"camL": 0.0, "camR": 2.0}, "camL")["camR"] == 2.0

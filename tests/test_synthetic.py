@@ -28,7 +28,7 @@ def test_skis_stay_on_the_table_until_the_edge(truth):
     feet = np.array([site_positions(model, d, q, ["contact:right:heel", "contact:right:met2", "contact:left:met2"])
                      for q in t["q"]])
     assert np.abs(feet[contact][:, :2, 1]).max() < 1e-6         # on the surface (the right foot is placed;
-    assert np.abs(feet[contact][:, 2, 1]).max() < 1e-5          # the left by symmetry: the two fitted knees differ by um)
+    assert np.abs(feet[contact][:, 2, 1]).max() < 1e-5          # the left by symmetry: the fitted knees differ by um)
     rel = int(t["release_index"])
     assert feet[rel, 1, 0] <= 0 < feet[rel + 1, 1, 0]          # the 2nd metatarsal crosses the edge at release
     assert feet[~contact][:, :, 1].min() > 0.0                  # airborne after
@@ -45,7 +45,7 @@ def test_truth_grf_balances_the_motion(truth):
     design = t["normal_force_design"] / bw
     assert np.abs(normal - design)[contact].max() < 0.01         # the motion follows the designed table force
     assert np.abs(t["residual_force"][contact]).max() < 10.0    # N: Newton's law holds with GRF + aero + gravity
-    # N·m: a CoP under the boot balances the pitch moment up to release (the trunk takes the last ~20 ms, where
+    # N·m: a CoP under the boot balances the pitch moment up to release (the trunk takes the last 10-40 ms, where
     # the normal force falls to zero while the legs still extend)
     assert np.abs(t["residual_moment"][contact]).max() < 1.0
     met2 = np.array([site_positions(model, model.create_data(), q, ["contact:right:met2"])[0] for q in t["q"]])

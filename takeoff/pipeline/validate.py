@@ -4,6 +4,7 @@ Errors (RMS over frames, against ``truth/<jump>.npz``):
 - 3D points (mm): triangulated + gap-filled keypoints vs the true keypoint sites;
 - joint angles (deg): hip flexion/adduction/rotation, knee, ankle (both sides), lumbar and pelvis tilt;
 - GRF (% body weight): sum of both feet, normal and along the table, while on the table;
+- centre of pressure (mm): each foot's GRF point along the table, while on the table with more than 10 % BW;
 - joint moments (N·m/kg): hip flexion, knee, ankle, both sides, while on the table;
 - aerodynamic force (N): total force vector;
 - activations: every muscle of the study's three groups.
@@ -106,6 +107,7 @@ def jump_errors(result, truth: dict) -> dict:
     bw = float(truth["mass"]) * 9.80665
     grf = sum(f.force for f in result.grf.values())[:n]
     grf_true = (truth["grf_right"] + truth["grf_left"])[:n]
+    loaded = contact & (grf_true[:, 1] > 0.1 * bw)
     mnames = list(truth["moment_names"])
     mom = {}
     for c in MOMENT_COORDS:
@@ -121,6 +123,8 @@ def jump_errors(result, truth: dict) -> dict:
         "grf_normal_pct_bw": 100 * _rms((grf[:, 1] - grf_true[:, 1])[contact]) / bw,
         "grf_along_pct_bw": 100 * _rms((grf[:, 0] - grf_true[:, 0])[contact]) / bw,
         "grf_pct_bw": 100 * _rms(np.linalg.norm(grf - grf_true, axis=1)[contact]) / bw,
+        "cop_mm": 1000 * _rms(np.concatenate([(result.grf[s].point[:n, 0] - truth[f"grf_{s}_point"][:n, 0])[loaded]
+                                              for s in ("right", "left") if s in result.grf])),
         "joint_moments_nm_per_kg": _rms(np.concatenate(list(mom.values()))) if mom else float("nan"),
         "joint_moments_nm_per_kg_per_coordinate": {k: _rms(v) for k, v in mom.items()},
         "aero_force_n": _rms(np.linalg.norm(aero - truth["aero_total"][:n], axis=1)),

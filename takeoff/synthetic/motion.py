@@ -14,17 +14,17 @@ How the motion is made consistent with Newton's laws:
   follows h'' = (N + L)/m - g cos(a), and u(t) = H^-1(h(t)); A is chosen so that h(T) = H(1).
 - Contact, pitch: the whole-body angular momentum about the CoM changes by the GRF's and the air's moments, and
   the GRF acts on the skis, so the centre of pressure (CoP) the motion needs must lie under the boot. Along the
-  extension path it does until the last ~20 ms; there N falls to zero while the legs still extend, and the CoP
+  extension path it does until the last 10-40 ms; there N falls to zero while the legs still extend, and the CoP
   would run off the ski. So from where it would leave ``COP_LIMITS`` the trunk (lumbar flexion) takes the
   difference: the motion's CoP is held within the limits (a smooth clamp), and u and the trunk solve, per
   instant, CoM height = h(t) and angular momentum = its value from that CoP's moment. The truth's pelvis
-  residual moment then stays zero up to release.
+  residual moment then stays below 1 N·m up to release.
 - Along the table the CoM accelerates by g sin(a) - mu N/m + F_aero,x/m (friction and drag), reaching
   ``speed`` at release; the pelvis X is set so the CoM follows that path.
 - Flight: the CoM is ballistic under gravity and the aerodynamic force; the joints and the trunk go on
   extending from their release rates and accelerations (C2 at release) and slow down within a few hundredths
-  of a second (by at most ``FLIGHT_EXTENSION_LIMIT`` of the path more); the pelvis pitch keeps the angular
-  momentum on its course under the aerodynamic moment. The truth GRF is zero in flight.
+  of a second (u by at most ``FLIGHT_EXTENSION_LIMIT`` more; the trunk on the same time scale); the pelvis pitch
+  keeps the angular momentum on its course under the aerodynamic moment. The truth GRF is zero in flight.
 
 The aerodynamic force and pitch moment about the CoM along the path come from ``aero_force(t)`` (N, table
 frame; default constant ``spec.aero_force``) and ``aero_moment(t)`` (N·m about Z; default 0);
@@ -105,16 +105,10 @@ def _extension(s, r, a, tau):
 
 
 def _decay_time(r, a, limit, longest):
-    """tau of ``_extension`` whose whole advance 2 r tau + a tau^2 is ``limit`` (at most ``longest``; with a < 0
-    at most -r/a, so the rate does not turn negative)."""
-    r = max(r, 1e-9)
-    if a > 1e-12:
-        tau = (-r + np.sqrt(r * r + a * limit)) / a
-    elif a < -1e-12:
-        disc = r * r + a * limit
-        tau = min((-r + np.sqrt(disc)) / a if disc > 0 else np.inf, -r / a)
-    else:
-        tau = limit / (2 * r)
+    """tau of ``_extension`` whose whole advance 2 r tau + a tau^2 is ``limit`` (at most ``longest``; where no
+    tau reaches it (a < 0), -r/a, the largest advance with a rate that does not turn negative). r > 0."""
+    disc = r * r + a * limit
+    tau = limit / (r + np.sqrt(disc)) if disc >= 0 else -r / a     # the smaller root, stable for any a
     return float(min(tau, longest))
 
 
@@ -179,6 +173,9 @@ class TakeoffMotion:
         self._release_rate = (self._release_q - self._contact_q(T - h)) / h
         self._release_path = self._path(T)
         r_u, a_u, r_k, a_k = self._path_rates_at_release()
+        if r_u <= 0:
+            raise ValueError("the synthetic extension has stopped before release: no take-off for these posture "
+                             "angles and this push")
         self._tau = _decay_time(r_u, a_u, FLIGHT_EXTENSION_LIMIT, spec.flight_extension_time)
         self._flight_rates = (r_u, a_u, r_k, a_k)
         self._u_rate_release = r_u
@@ -237,8 +234,7 @@ class TakeoffMotion:
         M_air = np.array([float(self.aero_moment(s)) for s in t])
         N = self.normal_force
         arm = cx_rel + spec.friction * cy                       # CoM x - met2 x + the friction's share
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lever = np.where(N > 1e-6, arm + (M_nom - M_air) / np.maximum(N, 1e-6), COP_LIMITS[0] - 1.0)
+        lever = np.where(N > 1e-6, arm + (M_nom - M_air) / np.maximum(N, 1e-6), COP_LIMITS[0] - 1.0)
         met2_x = self._x_poly(t) - self._x_poly(T) - cx_rel + tab(1.0)[2]     # the edge at x = 0 at release
         lever_c = _smooth_min(_smooth_max(lever, COP_LIMITS[0], COP_BLEND),
                               np.minimum(COP_LIMITS[1], -met2_x), COP_BLEND)
