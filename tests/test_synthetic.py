@@ -65,8 +65,12 @@ def test_posture_follows_the_spec(truth):
     knee = np.degrees(t["q"][:, i])
     spec = motion.spec
     assert knee[0] == pytest.approx(spec.knee_flexion_deg[0], abs=0.5)
-    # the last contact frame is half a frame (4 ms) before release, while the knee extends at ~800 deg/s
-    assert knee[int(t["release_index"])] == pytest.approx(spec.knee_flexion_deg[1], abs=5)
+    # the spec's release posture at the release instant (the trunk's pitch balance moves the path by < 0.01);
+    # the last contact frame is half a frame (4 ms) before it, while the knee extends at ~800 deg/s
+    at_release = np.degrees(motion.q([motion.release_time])[0])
+    for c, want in (("knee_angle_r", spec.knee_flexion_deg[1]), ("hip_flexion_r", spec.hip_flexion_deg[1])):
+        assert at_release[model.coordinate_index(c)] == pytest.approx(want, abs=0.5), c
+    assert 0 < knee[int(t["release_index"])] - spec.knee_flexion_deg[1] < 7
 
 
 def test_the_extension_goes_on_smoothly_into_the_flight(truth):
