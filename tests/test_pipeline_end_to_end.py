@@ -38,6 +38,11 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0
     assert abs(e["release_frame_error"]) <= 1
+    # the take-off velocity of the CoM at release: normal to the table -0.026 m/s of 1.99, angle -0.06 deg, speed
+    # -0.017 m/s
+    assert abs(e["takeoff_velocity_normal_error_m_s"]) < 0.15
+    assert abs(e["takeoff_angle_error_deg"]) < 0.5
+    assert abs(e["takeoff_speed_error_m_s"]) < 0.3
     # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.46, at take-off -0.36 of 5.1
     assert e["angular_momentum_kgm2_s"] < 2.0
     assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 1.5

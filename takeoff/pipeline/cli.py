@@ -115,7 +115,11 @@ def run_validate(args) -> int:
               f"joint moments {e['joint_moments_nm_per_kg']:.2f} N·m/kg | aero {e['aero_force_n']:.1f} N | "
               f"activations {e.get('activations_rms', float('nan')):.3f} | release frame {e['release_frame_error']}")
         nan = float("nan")
-        print(f"{' ' * len(key)}  angular momentum {e.get('angular_momentum_kgm2_s', nan):.2f} kg·m²/s (take-off "
+        print(f"{' ' * len(key)}  take-off velocity normal "
+              f"{e.get('takeoff_velocity_normal_error_m_s', nan):+.3f} m/s, "
+              f"angle {e.get('takeoff_angle_error_deg', nan):+.2f} deg, speed "
+              f"{e.get('takeoff_speed_error_m_s', nan):+.3f} m/s | "
+              f"angular momentum {e.get('angular_momentum_kgm2_s', nan):.2f} kg·m²/s (take-off "
               f"{e.get('takeoff_angular_momentum_error_kgm2_s', nan):+.2f}) | knee at release "
               f"{e.get('release_knee_angle_error_deg', nan):+.1f} deg | peak knee extension velocity "
               f"{e.get('peak_knee_velocity_error_pct', nan):+.0f} % | push duration "

@@ -7,7 +7,9 @@ Errors (RMS over frames, against ``truth/<jump>.npz``):
 - centre of pressure (mm): each foot's GRF point along the table, while on the table with more than 10 % BW;
 - joint moments (N·m/kg): hip flexion, knee, ankle, both sides, while on the table;
 - aerodynamic force (N): total force vector;
-- activations: every muscle of the study's three groups.
+- activations: every muscle of the study's three groups;
+- the take-off figures: speed, velocity normal to the table and angle of the CoM at release; the forward angular
+  momentum; the knee at release, its peak extension velocity and the push's duration.
 """
 from __future__ import annotations
 
@@ -63,6 +65,22 @@ def _angular_momentum_errors(result, truth: dict, contact: np.ndarray) -> dict:
     true_takeoff = -float(np.median(h_true[flight])) if len(flight) >= 2 else float("nan")
     return {"angular_momentum_kgm2_s": _rms((h_true - result.angular_momentum[:n, 2])[contact]),
             "takeoff_angular_momentum_error_kgm2_s": takeoff_rotation(result)["forward_kgm2_s"] - true_takeoff}
+
+
+def _takeoff_velocity_errors(result, truth: dict) -> dict:
+    """The take-off velocity figures (takeoff.outputs.figures.takeoff_velocity: the CoM at release) of the result -
+    the truth's at its own release: speed and velocity normal to the table (m/s), take-off angle (deg)."""
+    from takeoff.outputs.figures import takeoff_velocity
+
+    nan = float("nan")
+    rel = np.flatnonzero(truth["contact"][:result.n_frames].any(axis=1))
+    if result.release_index is None or not rel.size:
+        return {"takeoff_speed_error_m_s": nan, "takeoff_velocity_normal_error_m_s": nan,
+                "takeoff_angle_error_deg": nan}
+    got, v = takeoff_velocity(result), truth["com_velocity"][int(rel[-1])]
+    return {"takeoff_speed_error_m_s": got["speed_m_s"] - float(np.linalg.norm(v)),
+            "takeoff_velocity_normal_error_m_s": got["normal_m_s"] - float(v[1]),
+            "takeoff_angle_error_deg": got["angle_deg"] - float(np.degrees(np.arctan2(v[1], v[0])))}
 
 
 def _kinematic_figure_errors(result, truth: dict) -> dict:
@@ -131,6 +149,7 @@ def jump_errors(result, truth: dict) -> dict:
         # the forward (head towards the skis) angular momentum about the CoM, kg m^2/s: RMS on the table, and the
         # take-off's (the first 0.1 s of the flight, takeoff.outputs.figures.takeoff_rotation)
         **_angular_momentum_errors(result, truth, contact),
+        **_takeoff_velocity_errors(result, truth),
         **_kinematic_figure_errors(result, truth),
         "release_frame_error": (None if result.release_index is None
                                 else int(frames[result.release_index]) - int(truth["release_index"])),
