@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import contextlib
+import filecmp
 import os
 import stat
 import tempfile
@@ -38,9 +39,19 @@ def output_error(exc: OSError, path: str | Path):
     return OutputError(f"cannot write: {_reason(exc, path)}", path)
 
 
+def same_bytes(a: Path, b: Path) -> bool:
+    """Whether file ``b`` exists and holds exactly ``a``'s bytes (False on any error reading it)."""
+    try:
+        return b.is_file() and a.stat().st_size == b.stat().st_size and filecmp.cmp(a, b, shallow=False)
+    except OSError:
+        return False
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; on success it is renamed onto ``path``.
+    """Yield a temporary path beside ``path``; on success it is renamed onto ``path``, unless ``path`` already
+    holds exactly those bytes (a re-run's unchanged output keeps its file and modification time, so tools that
+    sync or watch the results see only what changed).
 
     Use for writers that want a file name (e.g. ``np.savez``, ``fig.savefig``). On an exception the
     temporary file is removed and ``path`` is left as it was. OSErrors of the folder, the temporary file or the
@@ -63,6 +74,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             if exc.filename is None or Path(exc.filename) != tmp_path:
                 raise
             raise output_error(exc, path) from None
+        if same_bytes(tmp_path, path):
+            return
         # mkstemp creates 0600 files: give the result the permissions a plain open() would (0666 & ~umask)
         umask = os.umask(0)
         os.umask(umask)

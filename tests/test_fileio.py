@@ -31,3 +31,17 @@ def test_refuses_to_overwrite_input(tmp_path):
     f.write_text("x")
     with pytest.raises(InputError, match="overwrite"):
         refuse_to_overwrite_input(f, [f])
+
+
+def test_an_unchanged_output_keeps_its_file(tmp_path):
+    """A re-run's identical output leaves the file (and its modification time) alone; a changed one replaces it."""
+    p = tmp_path / "out.csv"
+    atomic_write_text(p, "a,b\n1,2\n")
+    os.utime(p, (1_000_000_000, 1_000_000_000))
+    before = p.stat()
+    atomic_write_text(p, "a,b\n1,2\n")
+    after = p.stat()
+    assert (after.st_ino, after.st_mtime) == (before.st_ino, before.st_mtime)
+    atomic_write_text(p, "a,b\n1,3\n")
+    assert p.read_text() == "a,b\n1,3\n" and p.stat().st_mtime != before.st_mtime
+    assert [f.name for f in tmp_path.iterdir()] == ["out.csv"]          # no temporary file left behind

@@ -33,6 +33,25 @@ def test_an_interrupted_write_leaves_the_earlier_files_whole(tmp_path, monkeypat
         "A01_J1.csv": "new .csv", "A01_J1_id.sto": "new _id.sto", "A01_J1.mcap": "new .mcap"}
 
 
+def test_a_rewritten_set_leaves_unchanged_files_alone(tmp_path, monkeypatch):
+    """Files a re-run writes again byte for byte keep their modification time; changed ones are replaced."""
+    import os
+
+    jumps = tmp_path / "jumps"
+    jumps.mkdir()
+    monkeypatch.setattr(process, "_write_jump_files", _fake_writer(fail_after=None))
+    process.write_jump_outputs(None, None, jumps / "A01_J1", None, False)
+    for p in jumps.iterdir():
+        os.utime(p, (1_000_000_000, 1_000_000_000))
+    (jumps / "A01_J1.mcap").write_text("changed by hand")
+    os.utime(jumps / "A01_J1.mcap", (1_000_000_000, 1_000_000_000))
+    process.write_jump_outputs(None, None, jumps / "A01_J1", None, False)
+    mtimes = {p.name: p.stat().st_mtime for p in jumps.iterdir()}
+    assert mtimes["A01_J1.csv"] == mtimes["A01_J1_id.sto"] == 1_000_000_000
+    assert mtimes["A01_J1.mcap"] != 1_000_000_000 and (jumps / "A01_J1.mcap").read_text() == "new .mcap"
+    assert sorted(mtimes) == ["A01_J1.csv", "A01_J1.mcap", "A01_J1_id.sto"]      # no staging folder left
+
+
 def test_the_output_folder_must_be_the_sessions_own(tmp_path):
     from types import SimpleNamespace
 

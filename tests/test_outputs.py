@@ -190,6 +190,13 @@ def test_pdf_pages_are_not_empty(tmp_path):
         assert (img < 200).mean() > 0.005, f"{p.name} looks empty"
 
 
+def test_the_same_jumps_give_the_same_pdf_bytes(tmp_path):
+    """No creation date in the report: a re-run's unchanged report is left alone (takeoff.fileio.atomic_path)."""
+    results = [example_result(jump="J1")]
+    a = write_athlete_report(results, tmp_path / "a.pdf").read_bytes()
+    assert write_athlete_report(results, tmp_path / "b.pdf").read_bytes() == a
+
+
 def test_the_torque_driven_coordinates_actuators_are_kept(tmp_path):
     """The arms' and neck's ideal torque actuators (not reserves) reach the result file, the CSV and the MCAP."""
     from dataclasses import replace

@@ -142,7 +142,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
     a = results[0].athlete
     rows = [jump_summary(r) for r in results]
     path = Path(path)
-    with atomic_path(path) as tmp, PdfPages(tmp) as pdf:
+    with atomic_path(path) as tmp, PdfPages(tmp, metadata={"CreationDate": None}) as pdf:   # same jumps, same bytes
         # --- cover
         fig = plt.figure(figsize=A4_LANDSCAPE)
         fig.text(0.05, 0.92, f"Take-off analysis — {a.name}", fontsize=20, weight="bold")

@@ -671,9 +671,11 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool, progress=Non
     """The jump's files (``_write_jump_files``), written into a staging folder beside them and then moved into
     place together, replacing an earlier run's: a run stopped while writing (Ctrl-C, a full disk) leaves the
     earlier set whole, never half new and half old. An earlier file this run does not write (the activations of a
-    model now without muscles) is removed."""
+    model now without muscles) is removed; one it writes again byte for byte is left as it was."""
     import shutil
     import tempfile
+
+    from takeoff.fileio import same_bytes
 
     stem.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{stem.name}.", suffix=".tmp", dir=stem.parent))
@@ -683,8 +685,9 @@ def write_jump_outputs(result, model, stem: Path, ik, images: bool, progress=Non
         for old in jump_output_files(stem.parent, stem.name):
             if old.name not in written:
                 old.unlink()
-        for name in sorted(written):
-            os.replace(staging / name, stem.parent / name)
+        for name in sorted(written):       # an unchanged file keeps its modification time (fileio.atomic_path)
+            if not same_bytes(staging / name, stem.parent / name):
+                os.replace(staging / name, stem.parent / name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
