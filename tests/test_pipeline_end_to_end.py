@@ -35,6 +35,7 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     assert e["joint_moments_nm_per_kg"] < 0.6, e
     assert e["activations_rms"] < 0.2, e
     assert e["cop_mm"] < 50.0, e
+    assert abs(e["peak_grf_normal_error_bw"]) < 0.25, e           # measured -0.002 BW of 2.1
     assert e["points_3d_mm"] < 60.0
     assert e["aero_force_n"] < 15.0
     assert abs(e["release_frame_error"]) <= 1

@@ -111,7 +111,8 @@ def run_validate(args) -> int:
             continue
         print(f"{key}: 3D points {e['points_3d_mm']:.1f} mm | joint angles {e['joint_angles_deg']:.2f} deg | "
               f"GRF {e['grf_pct_bw']:.1f} % BW (normal {e['grf_normal_pct_bw']:.1f}, "
-              f"along {e['grf_along_pct_bw']:.1f}; CoP {e.get('cop_mm', float('nan')):.0f} mm) | "
+              f"along {e['grf_along_pct_bw']:.1f}; peak {e.get('peak_grf_normal_error_bw', float('nan')):+.2f} BW; "
+              f"CoP {e.get('cop_mm', float('nan')):.0f} mm) | "
               f"joint moments {e['joint_moments_nm_per_kg']:.2f} N·m/kg | aero {e['aero_force_n']:.1f} N | "
               f"activations {e.get('activations_rms', float('nan')):.3f} | release frame {e['release_frame_error']}")
         nan = float("nan")

@@ -5,6 +5,7 @@ Errors (RMS over frames, against ``truth/<jump>.npz``):
 - joint angles (deg): hip flexion/adduction/rotation, knee, ankle (both sides), lumbar and pelvis tilt;
 - GRF (% body weight): sum of both feet, normal and along the table, while on the table;
 - centre of pressure (mm): each foot's GRF point along the table, while on the table with more than 10 % BW;
+- the peak normal GRF (body weights, result - truth);
 - joint moments (N·m/kg): hip flexion, knee, ankle, both sides, while on the table;
 - aerodynamic force (N): total force vector;
 - activations: every muscle of the study's three groups;
@@ -142,7 +143,10 @@ def jump_errors(result, truth: dict) -> dict:
         "grf_along_pct_bw": 100 * _rms((grf[:, 0] - grf_true[:, 0])[contact]) / bw,
         "grf_pct_bw": 100 * _rms(np.linalg.norm(grf - grf_true, axis=1)[contact]) / bw,
         "cop_mm": 1000 * _rms(np.concatenate([(result.grf[s].point[:n, 0] - truth[f"grf_{s}_point"][:n, 0])[loaded]
-                                              for s in ("right", "left") if s in result.grf])),
+                                              for s in ("right", "left") if s in result.grf] or [np.array([])])),
+        # the report's peak normal GRF (both skis, on the table), result - truth, in body weights
+        "peak_grf_normal_error_bw": ((float(np.nanmax(grf[contact, 1])) - float(np.max(grf_true[contact, 1]))) / bw
+                                     if contact.any() else float("nan")),
         "joint_moments_nm_per_kg": _rms(np.concatenate(list(mom.values()))) if mom else float("nan"),
         "joint_moments_nm_per_kg_per_coordinate": {k: _rms(v) for k, v in mom.items()},
         "aero_force_n": _rms(np.linalg.norm(aero - truth["aero_total"][:n], axis=1)),
