@@ -160,7 +160,6 @@ class TakeoffMotion:
         self._vx = vx
         self._ax0 = float(ax[0])
         self._x_poly = Polynomial.fit(self._t, cumulative_trapezoid(vx, self._t, initial=0), 12)
-        self._trunk = None
         self._balance_trunk(poses)
         # shift X so the 2nd metatarsal head reaches the edge at release
         q_rel, _ = self._contact_q_raw(T, 0.0)
@@ -178,7 +177,6 @@ class TakeoffMotion:
                              "angles and this push")
         self._tau = _decay_time(r_u, a_u, FLIGHT_EXTENSION_LIMIT, spec.flight_extension_time)
         self._flight_rates = (r_u, a_u, r_k, a_k)
-        self._u_rate_release = r_u
         self._tilt_table = self._flight_pitch()
 
     # --- the CoM height on the table
@@ -200,14 +198,15 @@ class TakeoffMotion:
     def _path(self, t: float) -> tuple[float, float]:
         """(u, extra trunk flexion in rad) at contact time t (clamped to 0 .. T)."""
         t = min(max(t, 0.0), self.spec.contact_time)
-        if self._trunk is not None and t >= self._trunk[0]:
+        if t >= self._trunk[0]:
             return float(self._trunk[1](t)), float(self._trunk[2](t))
         return self._u_nominal(t), 0.0
 
     # --- the pitch balance on the table
     def _balance_trunk(self, poses) -> None:
         """Where the CoP that the extension path needs would leave ``COP_LIMITS`` (module doc), solve u and the
-        trunk together from there to release: CoM height h(t), angular momentum from the clamped CoP."""
+        trunk together from there to release: CoM height h(t), angular momentum from the clamped CoP. That is
+        always so by release, where N = 0 (``self._trunk``: start time, u(t) and trunk(t) splines)."""
         import pinocchio as pin
 
         m, d, spec = self.model, self.data, self.spec
@@ -238,17 +237,14 @@ class TakeoffMotion:
         met2_x = self._x_poly(t) - self._x_poly(T) - cx_rel + tab(1.0)[2]     # the edge at x = 0 at release
         lever_c = _smooth_min(_smooth_max(lever, COP_LIMITS[0], COP_BLEND),
                               np.minimum(COP_LIMITS[1], -met2_x), COP_BLEND)
-        changed = np.flatnonzero(np.abs(lever_c - lever) > 1e-12)
-        if changed.size == 0:
-            return
+        changed = np.flatnonzero(np.abs(lever_c - lever) > 1e-12)     # holds the last point at least (N = 0)
         i0 = max(int(changed[0]) - 2, 0)
         M_target = M_air + N * (lever_c - arm)
         L_target = CubicSpline(t[i0:], L_nom[i0] + cumulative_trapezoid(M_target[i0:], t[i0:], initial=0))
 
         def rate(s, y):
-            qs = [self._contact_pose(y[0], y[1])[0], self._contact_pose(y[0] + e, y[1])[0],
-                  self._contact_pose(y[0], y[1] + e)[0]]
-            c = [com(m, qq, d)[1] for qq in qs]
+            qs, c = zip(*(self._contact_pose(*p) for p in ((y[0], y[1]), (y[0] + e, y[1]), (y[0], y[1] + e))))
+            c = [cc[1] for cc in c]
             pin.computeCentroidalMap(pm, d, qs[0])
             ag = d.Ag[5].copy()
             J = np.array([[c[1] - c[0], c[2] - c[0]], [ag @ (qs[1] - qs[0]), ag @ (qs[2] - qs[0])]]) / e
@@ -270,12 +266,8 @@ class TakeoffMotion:
     def _path_rates_at_release(self) -> tuple[float, float, float, float]:
         """Rate and acceleration of u and of the trunk at release (from the contact side)."""
         T = self.spec.contact_time
-        if self._trunk is not None:
-            _, U, K = self._trunk
-            return float(U(T, 1)), float(U(T, 2)), float(K(T, 1)), float(K(T, 2))
-        H1, H2 = float(self._H_spline(1.0, 1)), float(self._H_spline(1.0, 2))
-        r = self._height(T, 1) / H1
-        return r, (self._height(T, 2) - H2 * r * r) / H1, 0.0, 0.0
+        _, U, K = self._trunk
+        return float(U(T, 1)), float(U(T, 2)), float(K(T, 1)), float(K(T, 2))
 
     # --- postures
     def _joint_q(self, u: float, trunk: float = 0.0) -> np.ndarray:
