@@ -52,6 +52,12 @@ def _subset(result, keep: np.ndarray):
                    release_index=None if result.release_index is None else result.release_index)
 
 
+def _truth_release(truth: dict, n: int) -> int | None:
+    """The truth's release frame among its first ``n`` frames: the last with a foot on the table (None: none)."""
+    on = np.flatnonzero(truth["contact"][:n].any(axis=1))
+    return int(on[-1]) if on.size else None
+
+
 def _angular_momentum_errors(result, truth: dict, contact: np.ndarray) -> dict:
     """Forward angular momentum errors (kg m^2/s) on the table (RMS) and at take-off (result - truth); the truth
     indexed by the result's frames."""
@@ -61,8 +67,7 @@ def _angular_momentum_errors(result, truth: dict, contact: np.ndarray) -> dict:
         return {"angular_momentum_kgm2_s": float("nan"), "takeoff_angular_momentum_error_kgm2_s": float("nan")}
     n = len(contact)
     h_true = truth["angular_momentum"][:n, 2]
-    on = np.flatnonzero(contact)
-    flight = flight_frames(truth["time"][:n], int(on[-1]) if on.size else None)
+    flight = flight_frames(truth["time"][:n], _truth_release(truth, n))
     true_takeoff = -float(np.median(h_true[flight])) if len(flight) >= 2 else float("nan")
     return {"angular_momentum_kgm2_s": _rms((h_true - result.angular_momentum[:n, 2])[contact]),
             "takeoff_angular_momentum_error_kgm2_s": takeoff_rotation(result)["forward_kgm2_s"] - true_takeoff}
@@ -74,11 +79,11 @@ def _takeoff_velocity_errors(result, truth: dict) -> dict:
     from takeoff.outputs.figures import takeoff_velocity
 
     nan = float("nan")
-    rel = np.flatnonzero(truth["contact"][:result.n_frames].any(axis=1))
-    if result.release_index is None or not rel.size:
+    rel = _truth_release(truth, result.n_frames)
+    if result.release_index is None or rel is None:
         return {"takeoff_speed_error_m_s": nan, "takeoff_velocity_normal_error_m_s": nan,
                 "takeoff_angle_error_deg": nan}
-    got, v = takeoff_velocity(result), truth["com_velocity"][int(rel[-1])]
+    got, v = takeoff_velocity(result), truth["com_velocity"][rel]
     return {"takeoff_speed_error_m_s": got["speed_m_s"] - float(np.linalg.norm(v)),
             "takeoff_velocity_normal_error_m_s": got["normal_m_s"] - float(v[1]),
             "takeoff_angle_error_deg": got["angle_deg"] - float(np.degrees(np.arctan2(v[1], v[0])))}
@@ -94,8 +99,7 @@ def _kinematic_figure_errors(result, truth: dict) -> dict:
     got = takeoff_kinematics(result)
     n = result.n_frames
     posture = {a: truth["posture_angles"][:n, aero_db.ANGLE_NAMES.index(a)] for a in ("knee", "trunk_thigh", "ankle")}
-    rel = np.flatnonzero(truth["contact"][:n].any(axis=1))
-    want = kinematic_figures(truth["time"][:n], posture, truth["com"][:n, 0], int(rel[-1]) if rel.size else None)
+    want = kinematic_figures(truth["time"][:n], posture, truth["com"][:n, 0], _truth_release(truth, n))
     return {"release_knee_angle_error_deg": got["release_knee_deg"] - want["release_knee_deg"],
             "peak_knee_velocity_error_pct": 100 * (got["peak_knee_velocity_deg_s"] / want["peak_knee_velocity_deg_s"]
                                                    - 1),
