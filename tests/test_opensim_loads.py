@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+from conftest import one_jump_run
 from example_result import example_result
 from takeoff.errors import InputError
 from takeoff.opensim_files import read_storage
@@ -84,16 +85,8 @@ def test_opensim_inverse_dynamics_replays_takeoffs_loads_and_model(tmp_path):
     from takeoff.model import load_model
     from takeoff.outputs import load_result
     from takeoff.outputs.opensim_loads import agreement_by_group, opensim_to_takeoff, run_opensim_id
-    from takeoff.pipeline.run import run_session
-    from takeoff.synthetic.render import RenderSetup
-    from takeoff.synthetic.session import DEMO_ATHLETES, write_synthetic_session
 
-    session = tmp_path / "session"
-    write_synthetic_session(session, athletes=DEMO_ATHLETES[:1], jumps_per_athlete=1,
-                            setup=RenderSetup(n_cameras=2), truth=False)
-    run = run_session(session, tmp_path / "out", images=False, quiet=True)
-    assert run["rows"][0]["status"] == "ok", run["rows"][0]
-    stem = tmp_path / "out" / "jumps" / "A01_J1"
+    stem = one_jump_run(tmp_path)
     model, res = load_model(f"{stem}_model.json"), load_result(f"{stem}.result.npz")
     xml = stem.with_name("A01_J1_external_loads.xml")
     assert xml.is_file() and stem.with_name("A01_J1_external_loads.mot").is_file()   # the pipeline wrote them

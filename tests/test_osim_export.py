@@ -10,7 +10,7 @@ import pytest
 import cli
 from takeoff.errors import InputError
 from takeoff.model import export_osim, load_model, save_model
-from takeoff.model.osim_export import coupled_coordinates, link_bodies, marker_points
+from takeoff.model.osim_export import LINK_MASS_KG, coupled_coordinates, link_bodies, marker_points
 from takeoff.model.scaling import scale_model
 
 
@@ -38,8 +38,9 @@ def test_xml_bodies_mass_coordinates_markers(which, request, tmp_path):
     bodies = {b.get("name"): b for b in m.find("BodySet/objects").findall("Body")}
     assert set(bodies) == set(model.body_names) | set(link_bodies(model))
     assert len(bodies) == len(model.body_names) + len(link_bodies(model))
-    assert all(float(bodies[b].findtext("mass")) == 0.0 for b in link_bodies(model))
-    assert sum(float(b.findtext("mass")) for b in bodies.values()) == pytest.approx(model.mass, rel=1e-12)
+    assert all(float(bodies[b].findtext("mass")) == LINK_MASS_KG for b in link_bodies(model))
+    assert sum(float(b.findtext("mass")) for b in bodies.values()) == pytest.approx(
+        model.mass + LINK_MASS_KG * len(link_bodies(model)), rel=1e-12)
     coords = {c.get("name"): c for c in m.iter("Coordinate")}
     assert set(model.coordinate_names) <= set(coords)
     assert set(model.dependent_coordinates) <= set(coords)   # the _ik.mot's dependent columns load by name

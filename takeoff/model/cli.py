@@ -136,7 +136,7 @@ def _export(args) -> int:
     from takeoff.model.resolve import is_default, load_model_arg
     from takeoff.fileio import check_outputs
     from takeoff.model.model import DEFAULT_MODEL_PATH
-    from takeoff.model.osim_export import coupled_coordinates, export_osim, link_bodies
+    from takeoff.model.osim_export import LINK_MASS_KG, coupled_coordinates, export_osim, link_bodies
 
     source = DEFAULT_MODEL_PATH if is_default(args.file) else args.file
     check_outputs({"--out": args.out}, inputs=[source])
@@ -151,7 +151,8 @@ def _export(args) -> int:
     extra = [n for n in coupled if n not in model.dependent_coordinates]
     links = len(link_bodies(model))
     print(f"wrote {args.out} ({time.perf_counter() - start:.2f} s): {len(model.body_names)} bodies "
-          f"(+ {links} massless link bodies), {model.n_coordinates} coordinates + {len(coupled)} coupled ones "
+          f"(+ {links} link bodies of {LINK_MASS_KG:g} kg), {model.n_coordinates} coordinates + {len(coupled)} "
+          f"coupled ones "
           f"(CoordinateCouplerConstraints), mass {model.mass:.3f} kg")
     if extra:
         print(f"  {len(extra)} coupled coordinates exist only in the .osim (axis chains of fitted joints, e.g. "

@@ -4,9 +4,12 @@ Exported, exactly (same body poses, masses and inertias as the Pinocchio skeleto
 - every body (mass kg, mass_center m, inertia about the CoM in the body frame, kg m^2);
 - every joint: one ``CustomJoint`` when its axes have no intermediate placements and are translations (along
   independent axes) followed by at most three independent rotations; otherwise (e.g. the fitted walker knee
-  and patellofemoral joints) a chain of 1-axis CustomJoints through *massless* link bodies named
-  ``<joint>_link<k>`` (mass 0 and zero inertia: OpenSim and Simbody accept massless bodies that are not at
-  the end of a chain, so the total mass stays exact); joints without axes become WeldJoints;
+  and patellofemoral joints) a chain of 1-axis CustomJoints through link bodies named ``<joint>_link<k>``
+  of ``LINK_MASS_KG`` each (a point-like mass at the child body's mass centre, as placed at the default
+  pose): the bodies' own masses and inertias stay exact. Massless links would leave OpenSim's forward
+  dynamics singular there (six mobilities in series through massless bodies: a 10 N·m knee torque gave
+  2.7e5 rad/s^2 and broke the couplers), and with them StaticOptimization, CMC and forward simulations;
+  inverse kinematics and dynamics do not need them. Joints without axes become WeldJoints;
 - the coordinates (names, ranges, defaults, locked flags; ``clamped`` true since takeoff's ranges are IK bounds);
   an axis driven by a coordinate its OpenSim joint does not own gets an extra coordinate held by a
   ``CoordinateCouplerConstraint`` (LinearFunction slope, intercept), named after the model's
@@ -36,6 +39,9 @@ import numpy as np
 from takeoff.errors import InputError, ModelError
 from takeoff.fileio import atomic_write_text
 from takeoff.model.model import _ordered_joints
+
+LINK_MASS_KG = 1e-6           # each link body of a joint chain (total mass + 2e-5 kg for the default model)
+LINK_GYRATION_RADIUS_M = 0.01  # its isotropic inertia about its mass centre: LINK_MASS_KG * radius^2
 
 
 @dataclass
@@ -182,6 +188,42 @@ def _plan(doc: dict, path) -> list[_Joint]:
                 joints.append(oj)
                 parent, X = child, np.eye(4)
     return joints
+
+
+def _axis_motion(a: _Axis, q: float) -> np.ndarray:
+    """(4, 4) motion of one exported axis at its coordinate value q: a rotation about, or a slide along, it."""
+    value = a.scale * q + a.offset
+    M = np.eye(4)
+    if a.kind == "rotation":
+        u = a.axis
+        k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        M[:3, :3] = np.eye(3) + math.sin(value) * k + (1 - math.cos(value)) * k @ k
+    else:
+        M[:3, 3] = a.axis * value
+    return M
+
+
+def _link_mass_centres(joints: list[_Joint], doc: dict, coords: dict) -> dict[str, np.ndarray]:
+    """Link body name -> (3,) m: where its joint chain's child body's mass centre lies in the link's frame at the
+    default coordinates (a link frame may sit far away, e.g. the patellofemoral near-translations' revolutes
+    2.4e6 m off: its mass centre stays by the joint)."""
+    com = {b["name"]: np.asarray(b["com"], dtype=float) for b in doc["bodies"]}
+    out: dict[str, np.ndarray] = {}
+    chain: list[_Joint] = []
+    for oj in joints:
+        chain.append(oj)
+        if oj.child not in com:       # a link: the chain goes on
+            continue
+        T = _inv(oj.X_child)          # the last joint's child offset frame -> the child body
+        c = np.append(com[oj.child], 1.0)
+        for k in range(len(chain) - 1, 0, -1):
+            M = np.eye(4)
+            for a in chain[k].axes:
+                M = M @ _axis_motion(a, float(coords[a.coord].get("default", 0.0)))
+            T = chain[k].X_parent @ M @ T   # link k-1 -> child body
+            out[chain[k - 1].child] = (T @ c)[:3]
+        chain = []
+    return out
 
 
 def _common_prefix(a: str, b: str) -> int:
@@ -342,12 +384,14 @@ def osim_text(model, gravity=None, keypoint_skeleton: str | None = None, muscles
         x.leaf("inertia", _vec([inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[0, 2],
                                 inertia[1, 2]]))
         x.close("Body")
+    link_com = _link_mass_centres(joints, doc, coords)
+    inertia = LINK_MASS_KG * LINK_GYRATION_RADIUS_M ** 2
     for oj in joints:
-        if oj.child not in model.body_names:   # a massless link body of a joint chain
+        if oj.child in link_com:   # a link body of a joint chain
             x.open("Body", oj.child)
-            x.leaf("mass", "0")
-            x.leaf("mass_center", "0 0 0")
-            x.leaf("inertia", "0 0 0 0 0 0")
+            x.leaf("mass", _f(LINK_MASS_KG))
+            x.leaf("mass_center", _vec(link_com[oj.child]))
+            x.leaf("inertia", _vec([inertia, inertia, inertia, 0.0, 0.0, 0.0]))
             x.close("Body")
     x.close("objects")
     x.close("BodySet")
@@ -494,7 +538,7 @@ __all__ = ["export_osim", "osim_text", "marker_points", "coupled_coordinates", "
 
 
 def link_bodies(model) -> list[str]:
-    """Names of the massless link bodies the export adds (joint chains)."""
+    """Names of the link bodies the export adds (joint chains; LINK_MASS_KG each)."""
     return [oj.child for oj in _plan(model.document, model.path or model.name) if oj.child not in model.body_names]
 
 
@@ -534,13 +578,16 @@ def fold_coupled_forces(model, forces: dict) -> np.ndarray:
 
 def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed: int = 0, gravity=None) -> dict:
     """Compare the exported ``osim_path`` with ``model`` (needs ``opensim``): at the default pose and ``n_poses``
-    random poses within the ranges, every body origin (m) and rotation (rad) in ground, total mass (kg),
-    whole-body CoM (m), and OpenSim's InverseDynamicsSolver (no external loads, random q, qd, qdd) against
-    takeoff's inverse dynamics (per takeoff coordinate). Returns the max errors: body_position_m,
-    body_rotation_rad, com_m, mass_kg, id_moment_nm (rotational coordinates), id_force_n (translational), id_abs
-    (either), id_rel (id_abs / max(1, max |tau|) per pose), n_poses, body_position_by_body_m (body -> max); with
-    muscles in the file, their lengths and moment arms against takeoff's (muscle_length_m, muscle_moment_arm_m, the
-    muscles' forces left out of the ID)."""
+    random poses within the ranges, every body origin (m) and rotation (rad) in ground, total mass (kg, less the
+    link bodies' ``LINK_MASS_KG``), whole-body CoM of the model's bodies (m), OpenSim's InverseDynamicsSolver (no
+    external loads, random q, qd, qdd) against takeoff's inverse dynamics (per takeoff coordinate), and OpenSim's
+    forward dynamics under gravity and the velocity terms (couplers and all) fed to takeoff's inverse dynamics.
+    Returns the max errors: body_position_m, body_rotation_rad, com_m, mass_kg, id_moment_nm (rotational
+    coordinates), id_force_n (translational), id_abs (either), id_rel (id_abs / max(1, max |tau|) per pose), fd_abs
+    (the largest generalized force takeoff's ID then needs, N·m or N) and fd_rel (that / max(1, max |gravity +
+    velocity forces|) per pose), n_poses, body_position_by_body_m (body -> max); with muscles in the file, their
+    lengths and moment arms against takeoff's (muscle_length_m, muscle_moment_arm_m, the muscles' forces left out
+    of the ID)."""
     import opensim as osim
     import pinocchio as pin
 
@@ -594,7 +641,8 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
     by_body: dict[str, float] = {}
     bodies = om.getBodySet()
     mass = sum(bodies.get(i).getMass() for i in range(bodies.getSize()))
-    err["mass_kg"] = abs(mass - model.mass)
+    err["mass_kg"] = abs(mass - model.mass - LINK_MASS_KG * len(link_bodies(model)))
+    err["fd_abs"] = err["fd_rel"] = 0.0
     for q in poses:
         q = np.asarray(q, dtype=float)
         qd, qdd = rng.uniform(-2, 2, len(q)), rng.uniform(-10, 10, len(q))
@@ -613,8 +661,12 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
                                            float(np.linalg.norm(pin.log3(ref.rotation.T @ R))))
         if ms is not None:
             _muscle_errors(err, ms, om_muscles, coords, state, q[ms_cols])
-        com = om.calcMassCenterPosition(state)
-        com = np.array([com.get(i) for i in range(3)])
+        com = np.zeros(3)    # the model's own bodies (the link bodies' LINK_MASS_KG each left out)
+        for b in model.body_names:
+            ob = bodies.get(b)
+            c = ob.findStationLocationInGround(state, ob.getMassCenter())
+            com += ob.getMass() * np.array([c.get(i) for i in range(3)])
+        com /= sum(bodies.get(b).getMass() for b in model.body_names)
         err["com_m"] = max(err["com_m"], float(np.abs(com - pin.centerOfMass(pm, data, q)).max()))
         udot = osim.Vector(state.getNU(), 0.0)
         for n, val in values(qdd, False).items():
@@ -627,6 +679,16 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
         err["id_moment_nm"] = max(err["id_moment_nm"], float(diff[rot].max()))
         err["id_force_n"] = max(err["id_force_n"], float(diff[~rot].max(initial=0.0)))
         err["id_rel"] = max(err["id_rel"], float(diff.max() / max(1.0, np.abs(ref).max())))
+        # forward dynamics under gravity and the velocity terms alone: OpenSim's udot (couplers and all) fed to
+        # takeoff's inverse dynamics must need no generalized force (random poses can be near-singular, where
+        # accelerations themselves say little: the check is in force)
+        om.realizeAcceleration(state)
+        qdd_os = np.array([state.getUDot().get(u_index[n]) for n in names])
+        rows = inverse_dynamics(model, np.stack([q, q]), np.stack([qd, qd]), np.stack([qdd_os, np.zeros_like(q)]),
+                                gravity=g).generalized_forces.values
+        fd = float(np.abs(rows[0]).max())
+        err["fd_abs"] = max(err["fd_abs"], fd)
+        err["fd_rel"] = max(err["fd_rel"], fd / max(1.0, float(np.abs(rows[1]).max())))
     err["n_poses"] = len(poses)
     err["body_position_by_body_m"] = by_body
     return err

@@ -144,7 +144,7 @@ def _reserve(osim, coord: str, optimal_force: float):
 
 def run_static_optimization(model_path: str, motion: str, external_loads: str | None, out_dir: str,
                             start: float, end: float, cutoff_hz: float = 12.0, reserve_force: float = 1.0,
-                            residual_force: float = 1000.0) -> dict:
+                            residual_force: float = 1000.0, max_iterations: int = 100) -> dict:
     """Run OpenSim's StaticOptimization on [start, end]; returns timings and the written files.
 
     The model gets a CoordinateActuator on every coordinate (1 N·m; the pelvis ones 1000) and is written with
@@ -181,7 +181,7 @@ def run_static_optimization(model_path: str, motion: str, external_loads: str | 
 <start_time>{start}</start_time><end_time>{end}</end_time><step_interval>1</step_interval><in_degrees>true</in_degrees>
 <use_model_force_set>true</use_model_force_set><activation_exponent>2</activation_exponent>
 <use_muscle_physiology>true</use_muscle_physiology><optimizer_convergence_criterion>0.0001</optimizer_convergence_criterion>
-<optimizer_max_iterations>100</optimizer_max_iterations></StaticOptimization></objects></AnalysisSet>
+<optimizer_max_iterations>{max_iterations}</optimizer_max_iterations></StaticOptimization></objects></AnalysisSet>
 {loads}<coordinates_file>{Path(motion).resolve()}</coordinates_file>
 <lowpass_cutoff_frequency_for_coordinates>{cutoff_hz}</lowpass_cutoff_frequency_for_coordinates>
 </AnalyzeTool></OpenSimDocument>
@@ -221,11 +221,17 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--end", type=float, required=True)
     s.add_argument("--cutoff", type=float, default=12.0)
     s.add_argument("--timing-json", default=None)
+    s.add_argument("--reserve-force", type=float, default=1.0, help="optimal force of every joint's reserve, N·m")
+    s.add_argument("--residual-force", type=float, default=1000.0,
+                   help="optimal force of the pelvis residuals, N / N·m (small = expensive)")
+    s.add_argument("--max-iterations", type=int, default=100,
+                   help="IPOPT iterations per frame (OpenSim's default 100; a full-body model may need more)")
     a = p.parse_args(argv)
     if a.cmd == "extract":
         extract(a.model, a.motion, a.out, a.cutoff, a.start, a.end, a.coordinates, a.stride)
         return 0
-    info = run_static_optimization(a.model, a.motion, a.external_loads, a.out, a.start, a.end, a.cutoff)
+    info = run_static_optimization(a.model, a.motion, a.external_loads, a.out, a.start, a.end, a.cutoff,
+                                   a.reserve_force, a.residual_force, a.max_iterations)
     text = json.dumps(info)
     if a.timing_json:
         Path(a.timing_json).write_text(text)

@@ -20,7 +20,7 @@ def test_opensim_kinematics_mass_com_and_inverse_dynamics(which, request, tmp_pa
     path = export_osim(model, tmp_path / "m.osim", gravity=g)
     err = check_against_opensim(model, path, n_poses=20, seed=3, gravity=g)
     assert err["n_poses"] == 21
-    assert err["mass_kg"] < 1e-12
+    assert err["mass_kg"] < 1e-12   # the model's bodies (the link bodies' LINK_MASS_KG each apart)
     # the fitted patellofemoral joints place revolutes up to 2.4e6 m from the knee (near-translations): a 1e-16
     # rounding of an angle (in either program, or of the exported Euler angles) moves the patella by ~1e-10 m,
     # up to ~1e-9 m over hundreds of poses; every other body agrees to 1e-9 m
@@ -29,7 +29,10 @@ def test_opensim_kinematics_mass_com_and_inverse_dynamics(which, request, tmp_pa
     assert max(v for b, v in by_body.items() if not b.startswith("patella")) < 1e-9
     assert err["body_position_m"] < 3e-9 and err["body_rotation_rad"] < 1e-9
     assert err["com_m"] < 1e-9
-    assert err["id_rel"] < 1e-6
+    assert err["id_rel"] < 1e-6   # with the link bodies' 1e-6 kg (measured 1.4e-7; 1.9e-11 without them)
+    # forward dynamics (gravity, velocity terms, couplers): OpenSim's accelerations need at most 1.4e-3 of the
+    # gravity and velocity forces in takeoff's ID (measured; massless links made it singular: 10, 3e4 N·m)
+    assert err["fd_rel"] < 1e-2
     # the muscles on FunctionBasedPaths (302; 14 blended ones as ExpressionBasedFunctions): OpenSim's lengths and
     # moment arms (-dl/dq of the exported functions) are takeoff's (measured 7.5e-10 m and 9.7e-10 m)
     assert err["muscles"] == model.muscles.n_muscles == 302
@@ -89,7 +92,9 @@ def test_small_model_against_opensim(tmp_path):
     path = export_osim(model, tmp_path / "small.osim")
     err = check_against_opensim(model, path, n_poses=20, seed=1)
     assert err["body_position_m"] < 1e-12 and err["body_rotation_rad"] < 1e-12 and err["com_m"] < 1e-12
-    assert err["mass_kg"] < 1e-12 and err["id_rel"] < 1e-9
+    # the two link bodies' 1e-6 kg against bodies of 0.5-2 kg: inverse dynamics 1e-6 of the peak (1e-9 without)
+    assert err["mass_kg"] < 1e-12 and err["id_rel"] < 1e-5
+    assert err["fd_rel"] < 1e-2
 
 
 def test_ik_mot_sets_every_coordinate_of_the_export(default_model, tmp_path):
@@ -125,3 +130,39 @@ def test_ik_mot_sets_every_coordinate_of_the_export(default_model, tmp_path):
             p = om.getBodySet().get(b).getPositionInGround(state)
             assert np.allclose([p.get(0), p.get(1), p.get(2)], data.oMf[model.body_frame_id(b)].translation,
                                atol=1e-6), (k, b)
+
+
+def test_opensim_link_bodies_hold_their_mass_at_the_child_mass_centre(default_model, tmp_path):
+    """Each link body of a joint chain carries LINK_MASS_KG at its chain's child body's mass centre (default pose):
+    OpenSim's own kinematics put the two points together, so the links add no lever arm of their own."""
+    import opensim as osim
+
+    from takeoff.model.osim_export import LINK_MASS_KG, link_bodies
+
+    path = export_osim(default_model, tmp_path / "m.osim")
+    om = osim.Model(str(path))
+    state = om.initSystem()
+    om.realizePosition(state)
+    bodies = om.getBodySet()
+    links = link_bodies(default_model)
+    assert len(links) == 20
+    for name in links:
+        link = bodies.get(name)
+        assert link.getMass() == LINK_MASS_KG
+        child = bodies.get(_chain_child(om, name))
+        p = link.findStationLocationInGround(state, link.getMassCenter())
+        c = child.findStationLocationInGround(state, child.getMassCenter())
+        assert max(abs(p.get(i) - c.get(i)) for i in range(3)) < 1e-9, name
+
+
+def _chain_child(om, link: str) -> str:
+    """The model body that ends the joint chain through ``link``."""
+    joints = om.getJointSet()
+    child_of = {}
+    for i in range(joints.getSize()):
+        j = joints.get(i)
+        child_of[j.getParentFrame().findBaseFrame().getName()] = j.getChildFrame().findBaseFrame().getName()
+    body = link
+    while body.split("_link")[0] != body and "_link" in body:
+        body = child_of[body]
+    return body

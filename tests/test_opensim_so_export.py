@@ -1,0 +1,66 @@
+"""OpenSim's StaticOptimization on a pipeline output (the jump's _model.osim, _ik.mot, _external_loads.xml) agrees
+with takeoff's own static optimisation on the push. OpenSim runs in a subprocess
+(``takeoff.muscles.opensim_reference so``): opensim and casadi cannot share a process."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import one_jump_run, requires_opensim
+from takeoff.opensim_files import read_storage
+
+MAJOR = ("gasmed", "gaslat", "soleus", "tibpost", "recfem", "vaslat", "vasmed", "vasint", "glmax1", "glmax2",
+         "glmax3", "semimem", "semiten", "bflh")   # as benchmarks/bench_so_accuracy.py
+
+
+def _violations(stdout: str) -> dict[float, float]:
+    """time -> acceleration-constraint violation, from StaticOptimization's per-frame log lines."""
+    out = {}
+    for line in stdout.splitlines():
+        if line.startswith("time = ") and "Constraint violation = " in line:
+            out[round(float(line.split()[2]), 6)] = float(line.rsplit("=", 1)[1])
+    return out
+
+
+@requires_opensim
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")
+def test_opensim_static_optimization_on_the_export_matches_takeoffs(tmp_path):
+    """Four mid-push frames of a one-jump synthetic run: OpenSim's tool (squared activations, 1 N·m reserves on
+    every coordinate, pelvis residuals 1000, no coordinate filter, 2000 IPOPT iterations) converges on every frame,
+    needs no reserve at the hips, knees, ankles or L5/S1, and gives the 28 major leg muscles' activations within
+    0.10 RMS of takeoff's (measured on demo A01_J1: 28 of 28, mean 0.024, worst glmax2_l 0.094; reserves <= 0.03
+    N·m). With the export's joint-chain links massless (before), OpenSim's forward dynamics was singular at the knees
+    and the tool (100 iterations) failed on 15 of 49 frames of that jump and left 300-10000 N on the pelvis."""
+    from takeoff.outputs import load_result
+
+    stem = one_jump_run(tmp_path)
+    res = load_result(f"{stem}.result.npz")
+    contact = np.flatnonzero(np.linalg.norm(res.grf["right"].force, axis=1) > 0)
+    k0 = contact[0] + int(0.6 * (contact[-1] - contact[0]))     # 60 % into the contact: the push
+    t0, t1 = float(res.time[k0]), float(res.time[k0 + 3])
+    cmd = [sys.executable, "-m", "takeoff.muscles.opensim_reference", "so", "--model", f"{stem}_model.osim",
+           "--motion", f"{stem}_ik.mot", "--external-loads", f"{stem}_external_loads.xml", "--out",
+           str(tmp_path / "osim_so"), "--start", repr(t0), "--end", repr(t1), "--cutoff", "-1",
+           "--max-iterations", "2000"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    violations = _violations(proc.stdout + proc.stderr)
+    assert len(violations) >= 4, (proc.stdout + proc.stderr)[-3000:]
+    assert max(violations.values()) < 1e-6, violations
+
+    act = read_storage(tmp_path / "osim_so" / "bench_StaticOptimization_activation.sto")
+    force = read_storage(tmp_path / "osim_so" / "bench_StaticOptimization_force.sto")
+    ours = read_storage(f"{stem}_so_activations.sto")
+    rows = [int(np.argmin(np.abs(ours.time - t))) for t in act.time]
+    assert np.abs(ours.time[rows] - act.time).max() < 1e-6
+    major = [n for n in ours.names if n.rsplit("_", 1)[0] in MAJOR]
+    assert len(major) == 28
+    rms = {n: float(np.sqrt(np.mean((ours.column(n)[rows] - act.column(n)) ** 2))) for n in major}
+    assert max(rms.values()) <= 0.10, rms
+    assert max(float(np.abs(ours.column(n)[rows]).max()) for n in major) > 0.2    # an active push, not idle muscles
+    legs = [n for n in force.names if n.startswith("reserve_") and any(
+        k in n for k in ("hip_flexion", "hip_adduction", "knee_angle_r", "knee_angle_l", "ankle_angle", "L5_S1"))]
+    assert legs and max(float(np.abs(force.column(n)).max()) for n in legs) < 1.0
