@@ -23,8 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 DATA = ROOT.parent / "shared" / "data" / "dropjump_subject4"
-MAJOR = ("gasmed", "gaslat", "soleus", "tibpost", "recfem", "vaslat", "vasmed", "vasint", "glmax1", "glmax2",
-         "glmax3", "semimem", "semiten", "bflh")
+from takeoff.muscles.opensim_compare import MAJOR_LEG_MUSCLES as MAJOR  # noqa: E402
 
 
 def main() -> int:

@@ -10,19 +10,7 @@ import numpy as np
 import pytest
 
 from conftest import one_jump_run, requires_opensim
-from takeoff.opensim_files import read_storage
-
-MAJOR = ("gasmed", "gaslat", "soleus", "tibpost", "recfem", "vaslat", "vasmed", "vasint", "glmax1", "glmax2",
-         "glmax3", "semimem", "semiten", "bflh")   # as benchmarks/bench_so_accuracy.py
-
-
-def _violations(stdout: str) -> dict[float, float]:
-    """time -> acceleration-constraint violation, from StaticOptimization's per-frame log lines."""
-    out = {}
-    for line in stdout.splitlines():
-        if line.startswith("time = ") and "Constraint violation = " in line:
-            out[round(float(line.split()[2]), 6)] = float(line.rsplit("=", 1)[1])
-    return out
+from takeoff.muscles.opensim_compare import compare_with_opensim
 
 
 @requires_opensim
@@ -47,20 +35,10 @@ def test_opensim_static_optimization_on_the_export_matches_takeoffs(tmp_path):
            "--max-iterations", "2000"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    violations = _violations(proc.stdout + proc.stderr)
-    assert len(violations) >= 4, (proc.stdout + proc.stderr)[-3000:]
-    assert max(violations.values()) < 1e-6, violations
-
-    act = read_storage(tmp_path / "osim_so" / "bench_StaticOptimization_activation.sto")
-    force = read_storage(tmp_path / "osim_so" / "bench_StaticOptimization_force.sto")
-    ours = read_storage(f"{stem}_so_activations.sto")
-    rows = [int(np.argmin(np.abs(ours.time - t))) for t in act.time]
-    assert np.abs(ours.time[rows] - act.time).max() < 1e-6
-    major = [n for n in ours.names if n.rsplit("_", 1)[0] in MAJOR]
-    assert len(major) == 28
-    rms = {n: float(np.sqrt(np.mean((ours.column(n)[rows] - act.column(n)) ** 2))) for n in major}
-    assert max(rms.values()) <= 0.10, rms
-    assert max(float(np.abs(ours.column(n)[rows]).max()) for n in major) > 0.2    # an active push, not idle muscles
-    legs = [n for n in force.names if n.startswith("reserve_") and any(
-        k in n for k in ("hip_flexion", "hip_adduction", "knee_angle_r", "knee_angle_l", "ankle_angle", "L5_S1"))]
-    assert legs and max(float(np.abs(force.column(n)).max()) for n in legs) < 1.0
+    fig = compare_with_opensim(tmp_path / "osim_so", f"{stem}_so_activations.sto", proc.stdout + proc.stderr)
+    assert fig["frames"] >= 4 and len(fig["converged"]) == fig["frames"], fig["violations"]
+    assert fig["max_time_offset"] < 1e-6
+    assert len(fig["rms_major"]) == 28
+    assert max(fig["rms_major"].values()) <= 0.10, fig["rms_major"]
+    assert fig["peak_major_activation"] > 0.2          # an active push, not idle muscles
+    assert fig["max_leg_reserve"] < 1.0, fig["reserves"]
