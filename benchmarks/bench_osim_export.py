@@ -2,7 +2,8 @@
 (takeoff.model.export_osim), loaded in OpenSim 4.x, and compared at the default pose and random poses within
 the ranges: every body origin (m) and rotation (rad) in ground, whole-body CoM, mass, and OpenSim's
 InverseDynamicsSolver (random q, qd, qdd, no external loads) against takeoff's inverse dynamics, and OpenSim's
-forward dynamics (gravity and velocity terms) against takeoff's M^-1 (-b). Needs opensim.
+forward dynamics (gravity and velocity terms, couplers and all) fed to takeoff's inverse dynamics, which should
+then need no force. Needs opensim.
 
     python benchmarks/bench_osim_export.py [--poses 20] [--seed 0]
 """

@@ -77,18 +77,3 @@ def dropjump_model(dropjump, request):
 
     cache = Path(request.config.cache.mkdir("takeoff_models"))
     return load_model(cached_model_path(dropjump / "optimized_scale_and_markers.osim", cache))
-
-
-def one_jump_run(tmp_path: Path) -> Path:
-    """A one-jump synthetic session (athlete A01, 2 cameras, no truth) through the pipeline; returns the jump's
-    output stem ``tmp_path/out/jumps/A01_J1`` (append ``_model.osim``, ``.result.npz``, ...)."""
-    from takeoff.pipeline.run import run_session
-    from takeoff.synthetic.render import RenderSetup
-    from takeoff.synthetic.session import DEMO_ATHLETES, write_synthetic_session
-
-    session = tmp_path / "session"
-    write_synthetic_session(session, athletes=DEMO_ATHLETES[:1], jumps_per_athlete=1,
-                            setup=RenderSetup(n_cameras=2), truth=False)
-    run = run_session(session, tmp_path / "out", images=False, quiet=True)
-    assert run["rows"][0]["status"] == "ok", run["rows"][0]
-    return tmp_path / "out" / "jumps" / "A01_J1"

@@ -8,7 +8,6 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from conftest import one_jump_run
 from example_result import example_result
 from takeoff.errors import InputError
 from takeoff.opensim_files import read_storage
@@ -85,8 +84,9 @@ def test_opensim_inverse_dynamics_replays_takeoffs_loads_and_model(tmp_path):
     from takeoff.model import load_model
     from takeoff.outputs import load_result
     from takeoff.outputs.opensim_loads import agreement_by_group, opensim_to_takeoff, run_opensim_id
+    from takeoff.synthetic.session import run_one_synthetic_jump
 
-    stem = one_jump_run(tmp_path)
+    stem = run_one_synthetic_jump(tmp_path)
     model, res = load_model(f"{stem}_model.json"), load_result(f"{stem}.result.npz")
     xml = stem.with_name("A01_J1_external_loads.xml")
     assert xml.is_file() and stem.with_name("A01_J1_external_loads.mot").is_file()   # the pipeline wrote them

@@ -3,14 +3,11 @@ with takeoff's own static optimisation on the push. OpenSim runs in a subprocess
 (``takeoff.muscles.opensim_reference so``): opensim and casadi cannot share a process."""
 from __future__ import annotations
 
-import subprocess
-import sys
-
-import numpy as np
 import pytest
 
-from conftest import one_jump_run, requires_opensim
-from takeoff.muscles.opensim_compare import compare_with_opensim
+from conftest import requires_opensim
+from takeoff.muscles.opensim_compare import compare_with_opensim, push_window, run_opensim_so
+from takeoff.synthetic.session import run_one_synthetic_jump
 
 
 @requires_opensim
@@ -24,18 +21,10 @@ def test_opensim_static_optimization_on_the_export_matches_takeoffs(tmp_path):
     and the tool (100 iterations) failed on 15 of 49 frames of that jump and left 300-10000 N on the pelvis."""
     from takeoff.outputs import load_result
 
-    stem = one_jump_run(tmp_path)
-    res = load_result(f"{stem}.result.npz")
-    contact = np.flatnonzero(np.linalg.norm(res.grf["right"].force, axis=1) > 0)
-    k0 = contact[0] + int(0.6 * (contact[-1] - contact[0]))     # 60 % into the contact: the push
-    t0, t1 = float(res.time[k0]), float(res.time[k0 + 3])
-    cmd = [sys.executable, "-m", "takeoff.muscles.opensim_reference", "so", "--model", f"{stem}_model.osim",
-           "--motion", f"{stem}_ik.mot", "--external-loads", f"{stem}_external_loads.xml", "--out",
-           str(tmp_path / "osim_so"), "--start", repr(t0), "--end", repr(t1), "--cutoff", "-1",
-           "--max-iterations", "2000"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    fig = compare_with_opensim(tmp_path / "osim_so", f"{stem}_so_activations.sto", proc.stdout + proc.stderr)
+    stem = run_one_synthetic_jump(tmp_path)
+    t0, t1 = push_window(load_result(f"{stem}.result.npz"))        # 60 % into the contact: the push
+    log = run_opensim_so(stem, t0, t1, tmp_path / "osim_so", max_iterations=2000)
+    fig = compare_with_opensim(tmp_path / "osim_so", f"{stem}_so_activations.sto", log)
     assert fig["frames"] >= 4 and len(fig["converged"]) == fig["frames"], fig["violations"]
     assert fig["max_time_offset"] < 1e-6
     assert len(fig["rms_major"]) == 28

@@ -642,6 +642,7 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
     bodies = om.getBodySet()
     mass = sum(bodies.get(i).getMass() for i in range(bodies.getSize()))
     err["mass_kg"] = abs(mass - model.mass - LINK_MASS_KG * len(link_bodies(model)))
+    own_mass = sum(bodies.get(b).getMass() for b in model.body_names)   # the CoM below: the model's bodies
     err["fd_abs"] = err["fd_rel"] = 0.0
     for q in poses:
         q = np.asarray(q, dtype=float)
@@ -666,7 +667,7 @@ def check_against_opensim(model, osim_path: str | Path, n_poses: int = 20, seed:
             ob = bodies.get(b)
             c = ob.findStationLocationInGround(state, ob.getMassCenter())
             com += ob.getMass() * np.array([c.get(i) for i in range(3)])
-        com /= sum(bodies.get(b).getMass() for b in model.body_names)
+        com /= own_mass
         err["com_m"] = max(err["com_m"], float(np.abs(com - pin.centerOfMass(pm, data, q)).max()))
         udot = osim.Vector(state.getNU(), 0.0)
         for n, val in values(qdd, False).items():

@@ -1,5 +1,9 @@
 """takeoff's static optimisation against OpenSim's StaticOptimization output (no opensim import here).
 
+``push_window(result)`` picks the frames, ``run_opensim_so(stem, t0, t1, out_dir)`` runs the tool on a pipeline
+jump's own files (``takeoff.muscles.opensim_reference so`` in a subprocess: opensim and casadi cannot share a
+process) and returns its log.
+
 ``compare_with_opensim(so_dir, ours_sto, log)`` reads the tool's ``*_StaticOptimization_activation.sto`` and
 ``*_force.sto`` (``takeoff.muscles.opensim_reference so`` writes them with the prefix ``bench``) and a
 takeoff ``_so_activations.sto``, and returns the figures: which frames converged, activation RMS over the
@@ -7,6 +11,8 @@ converged frames (all muscles and the 28 major leg muscles), and the reserves Op
 """
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,12 +25,39 @@ LEG_RESERVES = ("hip_flexion", "hip_adduction", "knee_angle_r", "knee_angle_l", 
 CONVERGED = 1e-6   # acceleration-constraint violation below which a frame counts as solved
 
 
-def parse_violations(log: str) -> dict[float, float]:
-    """time (s, rounded to 1e-6) -> acceleration-constraint violation, from the tool's per-frame log lines."""
+def push_window(result, at: float = 0.6, frames: int = 4) -> tuple[float, float]:
+    """(t0, t1) s: ``frames`` frames from ``at`` (0-1) of the way into the contact (a ski loaded), of a JumpResult."""
+    on = np.linalg.norm(result.grf["right"].force, axis=1) + np.linalg.norm(result.grf["left"].force, axis=1) > 0
+    contact = np.flatnonzero(on)
+    if contact.size == 0:
+        raise ValueError("the jump has no contact frame")
+    k0 = contact[0] + int(at * (contact[-1] - contact[0]))
+    k1 = min(k0 + frames - 1, contact[-1])
+    return float(result.time[k0]), float(result.time[k1])
+
+
+def run_opensim_so(stem: str | Path, t0: float, t1: float, out_dir: str | Path, max_iterations: int = 2000) -> str:
+    """OpenSim's StaticOptimization on the jump ``stem`` (its ``_model.osim``, ``_ik.mot``,
+    ``_external_loads.xml``; 1 N·m reserves, pelvis residuals 1000, no coordinate filter) from t0 to t1 s into
+    ``out_dir``; returns the tool's log (stdout + stderr). RuntimeError with the log's end if the process fails."""
+    cmd = [sys.executable, "-m", "takeoff.muscles.opensim_reference", "so", "--model", f"{stem}_model.osim",
+           "--motion", f"{stem}_ik.mot", "--external-loads", f"{stem}_external_loads.xml", "--out", str(out_dir),
+           "--start", repr(float(t0)), "--end", repr(float(t1)), "--cutoff", "-1",
+           "--max-iterations", str(max_iterations)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError("OpenSim StaticOptimization failed:\n" + proc.stderr[-3000:])
+    return proc.stdout + proc.stderr
+
+
+def parse_frames(log: str) -> dict[float, dict[str, float]]:
+    """time (s, rounded to 1e-6) -> {"cost", "violation"}: the tool's per-frame log lines
+    (``time = T Performance = P Constraint violation = V``)."""
     out = {}
     for line in log.splitlines():
-        if line.startswith("time = ") and "Constraint violation = " in line:
-            out[round(float(line.split()[2]), 6)] = float(line.rsplit("=", 1)[1])
+        if line.startswith("time = ") and "Performance = " in line and "Constraint violation = " in line:
+            words = line.split()
+            out[round(float(words[2]), 6)] = {"cost": float(words[5]), "violation": float(line.rsplit("=", 1)[1])}
     return out
 
 
@@ -39,7 +72,7 @@ def compare_with_opensim(so_dir: str | Path, ours_sto: str | Path, log: str, pre
     act = read_storage(so_dir / f"{prefix}_StaticOptimization_activation.sto")
     force = read_storage(so_dir / f"{prefix}_StaticOptimization_force.sto")
     ours = read_storage(ours_sto)
-    violations = parse_violations(log)
+    violations = {t: f["violation"] for t, f in parse_frames(log).items()}
     ok = [i for i, t in enumerate(act.time) if violations.get(round(float(t), 6), np.inf) < CONVERGED]
     out = {"frames": len(act.time), "converged": [float(act.time[i]) for i in ok], "violations": violations}
     if not ok:

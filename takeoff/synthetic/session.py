@@ -129,3 +129,18 @@ def write_synthetic_session(folder: str | Path, athletes=DEMO_ATHLETES, jumps_pe
     atomic_write_text(folder / "session.toml", _session_toml(name, athletes, cameras, spec.table_inclination_deg,
                                                              calib_points))
     return folder
+
+
+def run_one_synthetic_jump(folder: str | Path, n_cameras: int = 2) -> Path:
+    """A one-jump synthetic session (demo athlete A01, ``n_cameras`` cameras, no truth) written to
+    ``folder/session`` and run through the pipeline into ``folder/out``. Returns the jump's output stem
+    ``folder/out/jumps/A01_J1`` (append ``_model.osim``, ``.result.npz``, ...); RuntimeError if the jump failed."""
+    from takeoff.pipeline.run import run_session
+
+    folder = Path(folder)
+    write_synthetic_session(folder / "session", athletes=DEMO_ATHLETES[:1], jumps_per_athlete=1,
+                            setup=RenderSetup(n_cameras=n_cameras), truth=False)
+    run = run_session(folder / "session", folder / "out", images=False, quiet=True)
+    if run["rows"][0]["status"] != "ok":
+        raise RuntimeError(f"the synthetic jump failed: {run['rows'][0]}")
+    return folder / "out" / "jumps" / "A01_J1"
