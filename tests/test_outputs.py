@@ -190,6 +190,50 @@ def test_pdf_pages_are_not_empty(tmp_path):
         assert (img < 200).mean() > 0.005, f"{p.name} looks empty"
 
 
+def _overflowing_texts(fig) -> list[str]:
+    """Texts of a drawn figure that leave the page, and table cells whose text is wider or taller than the cell."""
+    renderer = fig.canvas.get_renderer()
+    page = fig.bbox
+    texts = list(fig.texts) + ([fig._suptitle] if fig._suptitle is not None else [])
+    bad = []
+    for ax in fig.axes:
+        texts += [ax.title, ax.xaxis.label, ax.yaxis.label]
+        if ax.get_legend() is not None:
+            texts += list(ax.get_legend().get_texts())
+        for tbl in ax.tables:
+            for cell in tbl.get_celld().values():
+                t, c = cell.get_text().get_window_extent(renderer), cell.get_window_extent(renderer)
+                if cell.get_text().get_text() and (t.x0 < c.x0 - 0.5 or t.x1 > c.x1 + 0.5 or t.y0 < c.y0 - 0.5
+                                                   or t.y1 > c.y1 + 0.5):
+                    bad.append(f"table cell {cell.get_text().get_text()!r}")
+    for t in texts:
+        e = t.get_window_extent(renderer)
+        if t.get_text() and (e.x0 < page.x0 - 0.5 or e.x1 > page.x1 + 0.5 or e.y0 < page.y0 - 0.5
+                             or e.y1 > page.y1 + 0.5):
+            bad.append(f"text {t.get_text()[:60]!r}")
+    return bad
+
+
+def test_no_pdf_text_runs_off_its_page_or_cell(tmp_path, monkeypatch):
+    """Every title, label, legend and note lies on its page, and every table cell holds its text (the aerodynamics
+    page's title ran off both edges of the page)."""
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    found = []
+    save = PdfPages.savefig
+
+    def checked_savefig(self, figure=None, **kw):
+        figure.canvas.draw()
+        found.extend(f"page {self.get_pagecount() + 1}: {b}" for b in _overflowing_texts(figure))
+        return save(self, figure, **kw)
+
+    monkeypatch.setattr(PdfPages, "savefig", checked_savefig)
+    results = [example_result(jump="J1"), example_result(jump="J2", seed=1, n=44)]
+    write_athlete_report(results, tmp_path / "A01.pdf",
+                         failed=[{"jump": "J3", "stage": "triangulation", "error": "cam2 missing"}])
+    assert found == []
+
+
 def test_the_same_jumps_give_the_same_pdf_bytes(tmp_path):
     """No creation date in the report: a re-run's unchanged report is left alone (takeoff.fileio.atomic_path)."""
     results = [example_result(jump="J1")]

@@ -174,7 +174,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
             body.append([f.get("jump", "?"), "–", "–", "–", "–", "–", "–", "–", "–", "–", "–",
                          f"failed: {f.get('stage', '?')}"])
         _table(ax, header, body, fontsize=9,
-               col_widths=[0.04, 0.08, 0.05, 0.06, 0.08, 0.09, 0.07, 0.11, 0.11, 0.06, 0.08, 0.12])
+               col_widths=[0.04, 0.08, 0.05, 0.06, 0.08, 0.085, 0.08, 0.11, 0.11, 0.06, 0.07, 0.125])
         notes = [(f"failed: {f.get('jump')}: {f.get('error', '')}", "#a00") for f in failed or []]
         notes += [(f"{r.jump}: {w}", "#a60") for r in results for w in r.quality.get("warnings") or []]
         _notes(fig, notes, top=0.43, bottom=0.09)
@@ -185,7 +185,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
 
         # --- kinematics
         fig, axes = plt.subplots(2, 2, figsize=A4_LANDSCAPE, constrained_layout=True)
-        fig.suptitle("Take-off kinematics (right side)", fontsize=14)
+        fig.suptitle("Take-off kinematics (right side)", fontsize=14, wrap=True)
         gain = results[0].settings.get("lumbar_flexion_gain")
         for ax, (coord, label) in zip(axes.ravel(), KINEMATICS):
             factor = 1.0
@@ -200,7 +200,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         # --- GRF
         fig, axes = plt.subplots(2, 1, figsize=A4_LANDSCAPE, constrained_layout=True)
         fig.suptitle("Ground reaction force, both skis (body weights; estimated from the motion, split evenly between "
-                     "the skis as in the study)", fontsize=13)
+                     "the skis as in the study)", fontsize=13, wrap=True)
         for ax, (k, label) in zip(axes, ((1, "normal to the table"), (0, "along the table (− = braking)"))):
             _plot_jumps(ax, results, lambda r, k=k: sum(np.nan_to_num(l.force[:, k]) for l in r.grf.values())
                         / r.body_weight, "force (BW)", f"GRF {label}")
@@ -212,7 +212,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         fig, axes = plt.subplots(2, 2, figsize=A4_LANDSCAPE, constrained_layout=True)
         fig.suptitle("Aerodynamic forces (drag along the air flow, lift perpendicular to it) from takeoff's database: "
                      "a physical surrogate of the ten body parts, not wind-tunnel or CFD data (docs/aero_db.md)",
-                     fontsize=11)
+                     fontsize=11, wrap=True)
         _plot_jumps(axes[0, 0], results, lambda r: drag_lift_side(r, total_aero_force(r))[:, 0], "force (N)",
                     "Total drag")
         _plot_jumps(axes[0, 1], results, lambda r: drag_lift_side(r, total_aero_force(r))[:, 1], "force (N)",
@@ -235,7 +235,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
 
         # --- joint moments
         fig, axes = plt.subplots(2, 2, figsize=A4_LANDSCAPE, constrained_layout=True)
-        fig.suptitle("Joint moments (right side, N·m/kg)", fontsize=14)
+        fig.suptitle("Joint moments (right side, N·m/kg)", fontsize=14, wrap=True)
         for ax, (coord, label) in zip(axes.ravel(), MOMENTS):
             def get(r, c=coord):
                 for b in (c,) if isinstance(c, str) else c:
@@ -252,7 +252,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         if any(r.activations is not None for r in results):
             fig, axes = plt.subplots(2, 3, figsize=A4_LANDSCAPE, constrained_layout=True)
             fig.suptitle("Muscle activations (top) and torque contributions (bottom), right leg, mean of jumps",
-                         fontsize=13)
+                         fontsize=13, wrap=True)
             for col, (group, (muscles, coord)) in enumerate(MUSCLE_GROUPS.items()):
                 ax_a, ax_t = axes[0, col], axes[1, col]
                 for m in muscles:
