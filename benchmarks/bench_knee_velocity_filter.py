@@ -1,6 +1,7 @@
-"""Where the peak knee extension velocity's low reading comes from: the truth's own knee angle, low-passed as the
-pipeline low-passes its IK (each jump's ``filter_cutoff_hz``, the push and the flight apart at release), against
-the truth unfiltered and the pipeline's figure, per demo jump.
+"""The peak knee extension velocity per demo jump: the truth's, the truth's own knee angle low-passed as the
+pipeline low-passes its IK for the inverse dynamics (each jump's ``filter_cutoff_hz``, the push and the flight
+apart at release: a 4-6 Hz low-pass reads that peak 16-21 % low), and the pipeline's figure (from the posture of
+the smoothed IK, before that low-pass).
 
     python benchmarks/bench_knee_velocity_filter.py [--demo DIR]   (DIR: a ``takeoff demo --out DIR`` folder;
                                                                       default: run the demo)

@@ -105,7 +105,9 @@ class JumpResult:
     marker_error: np.ndarray                  # (n,) m RMS per frame
     body_names: tuple[str, ...]
     body_poses: np.ndarray                    # (n, n_bodies, 4, 4) world <- body
-    posture_angles: NamedArray                # knee, trunk_thigh, legs, skis, arms_trunk, ankle, attack (rad)
+    posture_angles: NamedArray                # knee, trunk_thigh, legs, skis, arms_trunk, ankle, attack (rad):
+                                              # the smoothed IK's, not low-passed as ``coordinates`` are for the
+                                              # dynamics (the aerodynamic loads use the low-passed posture)
     speed: np.ndarray                         # (n,) m/s air speed
     com_position: np.ndarray                  # (n, 3) m
     com_velocity: np.ndarray                  # (n, 3) m/s

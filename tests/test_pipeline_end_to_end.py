@@ -47,12 +47,13 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.46, at take-off -0.36 of 5.1
     assert e["angular_momentum_kgm2_s"] < 2.0
     assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 1.5
-    # the knee at release (measured +3.8 deg) and the push's duration (+0.042 s); the peak knee extension velocity
-    # reads 20 % low (11-29 % over 18 jumps): the truth's knee extends fastest, ~900 deg/s, at the edge, and the
-    # low-pass rounds that peak off. A guard on that known bias
+    # the knee at release (measured +3.0 deg) and the push's duration (+0.033 s); the peak knee extension velocity
+    # 7 % low (-16 to +9 % over 18 jumps), from the posture of the smoothed IK. Taken from the kinematics low-passed
+    # for the dynamics it read 20 % low (11-29 %): the truth's knee extends fastest, ~900 deg/s, at the edge, and the
+    # 4-6 Hz low-pass rounds that peak off. A guard that the figures do not go back to that motion
     assert abs(e["release_knee_angle_error_deg"]) < 8.0
     assert abs(e["push_duration_error_s"]) < 0.08
-    assert -35.0 < e["peak_knee_velocity_error_pct"] < -5.0
+    assert abs(e["peak_knee_velocity_error_pct"]) < 12.0
 
 
 def test_no_joint_moment_or_reserve_spikes_around_the_release(validation):

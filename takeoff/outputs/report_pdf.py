@@ -326,15 +326,16 @@ def _kinematics_page(pdf, rows: list[dict]) -> None:
         "Knee: the inner knee angle (180° = straight); hip: the trunk-thigh angle; ankle: the shank-ski angle; mean "
         "of both legs. Trunk: its inclination above the table (90° = upright). Crouch: the smallest knee angle "
         "before the push's peak. Peak knee extension velocity: on the table or in the first 0.1 s of flight, with "
-        "its time and the CoM's travel to release (negative: before the edge; positive: the legs still speeding up "
-        "in the air, a late take-off). Push: from the last frame under 10 % of that peak to release. Velocities are "
-        "of the motion low-passed at the cutoff shown, so a peak of a few frames reads lower.",
+        "its time to release and the balls of the feet's distance to the edge (negative: before the edge; positive: "
+        "the legs still speeding up in the air, a late take-off). Push: from the last frame under 10 % of that peak "
+        "to release. Knee, hip and ankle (so the velocity and the push too) are of the smoothed inverse kinematics; "
+        "the trunk and the feet of the motion low-passed for the inverse dynamics at the cutoff shown.",
         170), fontsize=8, va="top")
     ax = fig.add_axes((0.02, 0.2, 0.96, 0.6))
     header = ["jump", "crouch\nknee\n(deg)", "knee at\nrelease\n(deg)", "hip at\nrelease\n(deg)",
               "ankle at\nrelease\n(deg)", "trunk at\nrelease\n(deg)", "peak knee\nextension\nvelocity\n(deg/s)",
               "its time\nto release\n(s)", "its distance\nto the edge\n(m)", "push\nduration\n(s)",
-              "low-pass\ncutoff\n(Hz)"]
+              "dynamics'\nlow-pass\n(Hz)"]
     body = [[r["jump"], _fmt(r.get("crouch_knee_angle_deg"), 1), _fmt(r.get("release_knee_angle_deg"), 1),
              _fmt(r.get("release_hip_angle_deg"), 1), _fmt(r.get("release_ankle_angle_deg"), 1),
              _fmt(r.get("release_trunk_angle_deg"), 1), _fmt(r.get("peak_knee_extension_velocity_deg_s"), 0),

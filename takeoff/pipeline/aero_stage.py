@@ -29,6 +29,14 @@ def posture_points(model, q: np.ndarray) -> dict[str, np.ndarray]:
     return {n: X[:, i] for i, n in enumerate(names)}
 
 
+def posture_angles_of(model, q: np.ndarray, air_velocity: np.ndarray) -> dict[str, np.ndarray]:
+    """The database's posture angles (rad, (n,) each; ``aero_db.posture_angles``) of coordinates q (n, nq), with
+    the air velocity (n, 3) m/s for the angle of attack."""
+    import aero_db
+
+    return aero_db.posture_angles(posture_points(model, q), air_velocity)
+
+
 def com_and_velocity(model, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Whole-body centre of mass (n, 3) m and its velocity (n, 3) m/s."""
     data = model.create_data()

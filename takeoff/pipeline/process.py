@@ -517,7 +517,7 @@ def process_jump(job: JumpJob) -> dict:
     import aero_db
 
     from takeoff.dynamics import detect_contact, estimate_grf
-    from takeoff.pipeline.aero_stage import aerodynamic_loads
+    from takeoff.pipeline.aero_stage import aerodynamic_loads, posture_angles_of
 
     density = h.air_density_kg_m3 or aero_db.air_density(altitude_m=h.altitude_m, temperature_c=h.temperature_c)
     db = aero_db.default_database()
@@ -532,6 +532,10 @@ def process_jump(job: JumpJob) -> dict:
                                    qdd, t,
                                    contact, table, loads, cameras, com_pos, h.friction)
     loads, angles, com_pos, com_vel = aerodynamic_loads(model, q, qd, db, spec.height_m, density, h.wind_m_s)
+    # the posture the outputs report (figures, CSV, log): the smoothed IK's, without the low-pass the dynamics need
+    # (at 4-6 Hz it reads a take-off's peak knee extension velocity 13-25 % slow); the aerodynamic loads keep the
+    # posture of the kinematics the inverse dynamics runs on
+    reported_angles = posture_angles_of(model, ik.q, np.asarray(h.wind_m_s, dtype=float)[None, :] - com_vel)
     est = log.run("GRF + inverse dynamics", estimate_grf, model, q, qd, qdd, t, "iterative", table, h.friction,
                   contact, list(loads.parts.values()))
     from takeoff.dynamics.angular_momentum import centroidal_angular_momentum
@@ -618,8 +622,8 @@ def process_jump(job: JumpJob) -> dict:
         reprojection_error=tri.reprojection_error,
         coordinates=NamedArray(model.coordinate_names, q, tuple("rad" if r else "m" for r in rot)),
         marker_error=ik.rmse, body_names=tuple(model.body_names), body_poses=poses,
-        posture_angles=NamedArray(aero_db.ANGLE_NAMES, np.column_stack([angles[k] for k in aero_db.ANGLE_NAMES]),
-                                  "rad"),
+        posture_angles=NamedArray(aero_db.ANGLE_NAMES,
+                                  np.column_stack([reported_angles[k] for k in aero_db.ANGLE_NAMES]), "rad"),
         speed=np.linalg.norm(np.asarray(h.wind_m_s)[None, :] - com_vel, axis=1), com_position=com_pos,
         com_velocity=com_vel, grf=est.grf, aero=loads.parts, joint_moments=idr.joint_moments,
         generalized_forces=idr.generalized_forces, residuals=resid,
