@@ -162,6 +162,19 @@ release_frame = 3
 """)
 
 
+def test_a_camera_without_its_video_is_warned_of_when_the_others_have_theirs(tmp_path):
+    """Keypoints imported for both cameras, the video of one of them missing: a slip (a misnamed file), warned of
+    with the camera and its keypoints' file; a keypoints-only jump is not warned about."""
+    s = load_session(_session(tmp_path, LISTED))
+    assert check_jump_inputs(s, s.jumps[0]) == []
+    _session(tmp_path, _edit("keypoints = {", 'videos = { cam1 = "videos/A01_J1_cam1.mp4" }\nkeypoints = {', LISTED),
+             videos=True)
+    s = load_session(tmp_path)
+    warnings = check_jump_inputs(s, s.jumps[0])
+    assert len(warnings) == 1 and "no video of camera cam2" in warnings[0], warnings
+    assert "keypoints/A01_J1/cam2.csv" in warnings[0]
+
+
 @pytest.mark.parametrize("old, new, message", [
     ("release_frame = 3", 'release_frame = "abc"', "[[jumps.list]] entry 1: release_frame must be a whole number"),
     ("release_frame = 3", "release_frame = 2.5", "[[jumps.list]] entry 1: release_frame must be a whole number"),

@@ -544,6 +544,14 @@ def check_jump_inputs(session: Session, jump: JumpSpec) -> list[str]:
                          "to [cameras] names and to the calibration", session.file)
     counts, warnings = check_videos(session, jump)
     check_release_frame(session, jump, counts)
+    if jump.videos:   # a keypoints-only session has no videos at all; one camera without its video is a slip
+        for cam in session.cameras.names:
+            if cam not in jump.videos:
+                kp = jump.keypoints[cam]
+                kp = kp.relative_to(session.folder) if kp.is_relative_to(session.folder) else kp
+                warnings.append(f"jump {jump.key}: no video of camera {cam} (expected e.g. videos/{jump.athlete}_"
+                                f"{jump.jump}_{cam}.mp4; its keypoints come from {kp}): the MCAP log has no frames "
+                                "of it and its keypoints' frame count is not checked")
     return warnings
 
 
