@@ -44,9 +44,10 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     assert abs(e["takeoff_velocity_normal_error_m_s"]) < 0.15
     assert abs(e["takeoff_angle_error_deg"]) < 0.5
     assert abs(e["takeoff_speed_error_m_s"]) < 0.3
-    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.46, at take-off -0.36 of 5.1
+    # the forward angular momentum about the CoM (kg·m²/s): on the table RMS 0.35, at take-off -0.06 of 5.1 (-0.36
+    # when the flight's frames were low-passed apart from the push: the guard is that they are not)
     assert e["angular_momentum_kgm2_s"] < 2.0
-    assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 1.5
+    assert abs(e["takeoff_angular_momentum_error_kgm2_s"]) < 0.25
     # the knee at release (measured +3.0 deg) and the push's duration (+0.033 s); the peak knee extension velocity
     # 7 % low (-16 to +9 % over 18 jumps), from the posture of the smoothed IK. Taken from the kinematics low-passed
     # for the dynamics it read 20 % low (11-29 %): the truth's knee extends fastest, ~900 deg/s, at the edge, and the

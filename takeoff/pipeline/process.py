@@ -542,7 +542,11 @@ def process_jump(job: JumpJob) -> dict:
 
     # the athlete's own body (as the take-off velocity): the skis' and boots' point masses left out, since the
     # skis' own pitch inertia is not modelled and the jumper turns them in the air apart from the body
-    spin = log.run("angular momentum", centroidal_angular_momentum, fit.model, q, qd)
+    # with one low-pass across the release: the angular momentum is continuous there (the GRF's moment stops; the
+    # accelerations jump, the velocities do not), and the flight's few frames filtered apart start with the
+    # filter's edge (take-off figure over 18 synthetic jumps: RMS error 0.49 -> 0.32 kg·m²/s)
+    q_h, qd_h, _ = derivatives(ik.q, t, cutoff)
+    spin = log.run("angular momentum", centroidal_angular_momentum, fit.model, q_h, qd_h)
     so = None
     if model.muscles is not None:
         so = log.run("static optimisation", lambda: cache.run(
