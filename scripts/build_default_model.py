@@ -8,6 +8,11 @@ Source: Pose2Sim's full-body model (Rajagopal/Lai legs, Beaucage-Gauvreau lumbar
 the muscles that span a leg coordinate (the 40 Rajagopal/Lai muscles per leg) and the trunk muscles that act
 on the lumbar joints (takeoff.model.osim_muscles.default_muscle_selection). The import report (fit errors of
 the knee couplings, comparison with OpenSim at 200 random poses) is stored in the file.
+
+The leg muscles' optimal fibre and tendon slack lengths are then scaled per muscle to the source model's own
+geometry (takeoff.model.muscle_calibration: Pose2Sim's model kept Rajagopal's values on a longer shank), against
+``--length-reference`` (default: OpenCap's LaiUhlrich2022 model scaled by OpenSim, ../shared/data/dropjump_subject4
+/optimized_scale_and_markers.osim); ``--calibrate-only`` applies that step to the model file at ``--out`` alone.
 """
 from __future__ import annotations
 
@@ -19,6 +24,32 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+LENGTH_REFERENCE = ROOT.parent / "shared" / "data" / "dropjump_subject4" / "optimized_scale_and_markers.osim"
+
+
+def calibrated(doc: dict, osim: str, reference: str) -> dict:
+    """The model document with its muscles' length parameters scaled to ``osim``'s geometry against
+    ``reference`` (takeoff.model.muscle_calibration), the factors in its import report and provenance."""
+    import numpy as np
+
+    from takeoff.model.muscle_calibration import calibrate_muscle_lengths
+    from takeoff.model.muscles import MuscleSet
+
+    muscles, report = calibrate_muscle_lengths(MuscleSet.from_dict(doc["muscles"]), osim, reference)
+    doc = {**doc, "muscles": muscles.to_dict()}
+    doc["import_report"] = {**doc.get("import_report", {}), "muscle_length_calibration": {
+        "reference": Path(reference).name, "muscles": report}}
+    f = np.array([r["factor"] for r in report.values()])
+    doc["provenance"] = {**doc.get("provenance", {}), "muscle_lengths": (
+        f"optimal fibre and tendon slack lengths of {len(f)} leg muscles scaled per muscle ({f.min():.3f}-"
+        f"{f.max():.3f}) to follow the normalised fibre lengths of {Path(reference).name} (OpenCap's "
+        "LaiUhlrich2022, scaled by OpenSim): takeoff.model.muscle_calibration")}
+    print(f"{len(f)} muscles' length parameters scaled by {f.min():.3f}-{f.max():.3f}; mean deviation from the "
+          f"reference's normalised fibre lengths {np.mean([r['deviation_before'] for r in report.values()]):.3f} "
+          f"-> {np.mean([r['deviation_after'] for r in report.values()]):.3f}")
+    return doc
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--osim", default=str(ROOT.parent / "shared" / "models" / "Model_Pose2Sim_muscles_flex.osim"))
@@ -27,8 +58,22 @@ def main(argv=None) -> int:
     ap.add_argument("--check-poses", type=int, default=200)
     ap.add_argument("--cache-dir", default=None,
                     help="keep the sampled muscle paths (and their jump walks) here and reuse them")
+    ap.add_argument("--length-reference", default=str(LENGTH_REFERENCE),
+                    help="the model whose normalised fibre lengths the leg muscles' length parameters are scaled to")
+    ap.add_argument("--calibrate-only", action="store_true",
+                    help="only scale the length parameters of the model file at --out (no re-import)")
     args = ap.parse_args(argv)
+    import opensim  # noqa: F401  (before pinocchio and casadi: it cannot be loaded after them)
+
     from takeoff.model import import_osim, save_model
+
+    if args.calibrate_only:
+        import json
+
+        doc = json.loads(Path(args.out).read_text())
+        save_model(calibrated(doc, args.osim, args.length_reference), args.out)
+        print(f"wrote {args.out}")
+        return 0
 
     muscles = None
     if not args.no_muscles:
@@ -40,8 +85,6 @@ def main(argv=None) -> int:
                          muscle_cache_dir=args.cache_dir)
     doc = dict(model.document)
     # the build machine's paths are not the user's: keep the source .osim's name only
-    from pathlib import Path
-
     if doc.get("muscles") and doc["muscles"].get("source"):
         doc["muscles"] = {**doc["muscles"], "source": Path(doc["muscles"]["source"]).name}
     check = doc.get("import_report", {}).get("opensim_check")
@@ -54,6 +97,8 @@ def main(argv=None) -> int:
         "muscles": "none" if muscles is None else f"{len(muscles)} (leg + lumbar)",
         "importer_version": model.document["provenance"].get("importer_version"),
     }
+    if muscles is not None:
+        doc = calibrated(doc, args.osim, args.length_reference)
     save_model(doc, args.out)
     chk = doc["import_report"].get("opensim_check", {})
     print(f"wrote {args.out}: {len(model.coordinate_names)} coordinates, mass {model.mass:.3f} kg, "

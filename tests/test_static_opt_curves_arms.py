@@ -57,7 +57,12 @@ def test_osim_reader_keeps_the_de_groote_properties(tmp_path):
 
 def test_default_model_soleus_force_length_as_opensim():
     """The demo's in-run pose of A01_J1 frame 31 (ankle 24.6 deg dorsiflexion, knee 90 deg): OpenSim 4.6 on the
-    source model gives soleus_r MTU 0.3677 m, l/lopt 2.100, f_L 0.0506, moment arm -33.2 mm."""
+    source model gives soleus_r MTU 0.3677 m, l/lopt 2.100, f_L 0.0506, moment arm -33.2 mm. The default model
+    has that path; with the source model's lengths (optimal fibre 0.044 m, tendon slack 0.2768 m) its curves give
+    OpenSim's figures, and with its own, scaled by 1.106 to its geometry (takeoff.model.muscle_calibration), the
+    fibre lies at 1.32 optimal lengths, where it makes 0.8 of its force."""
+    from dataclasses import replace
+
     from takeoff.model import load_model
 
     model = load_model()
@@ -69,11 +74,20 @@ def test_default_model_soleus_force_length_as_opensim():
         q[model.coordinate_index(name)] = value
     sel = [model.coordinate_names.index(c) for c in ms.coordinate_names]
     lengths, arms = ms.evaluate(q[None, sel])
-    _, _, state = muscle_force_terms(ms, lengths, np.zeros_like(lengths))
+    assert lengths[0, i] == pytest.approx(0.3677, abs=5e-4)
+    factor = model.import_report["muscle_length_calibration"]["muscles"]["soleus_r"]["factor"]
+    assert ms.optimal_fiber_length[i] == pytest.approx(0.044 * factor, rel=1e-9)
+    assert ms.tendon_slack_length[i] == pytest.approx(0.27675587237597599 * factor, rel=1e-9)
+    source = replace(ms, optimal_fiber_length=ms.optimal_fiber_length / factor,
+                     tendon_slack_length=ms.tendon_slack_length / factor)
+    _, _, state = muscle_force_terms(source, lengths, np.zeros_like(lengths))
     assert state["norm_fibre_length"][0, i] == pytest.approx(2.100, abs=0.01)
     assert state["force_length_multiplier"][0, i] == pytest.approx(0.0506, rel=0.05)
-    _, _, paper = muscle_force_terms(ms, lengths, np.zeros_like(lengths), curve_properties="defaults")
+    _, _, paper = muscle_force_terms(source, lengths, np.zeros_like(lengths), curve_properties="defaults")
     assert paper["force_length_multiplier"][0, i] < 0.005
+    _, _, own = muscle_force_terms(ms, lengths, np.zeros_like(lengths))
+    assert own["norm_fibre_length"][0, i] == pytest.approx(1.32, abs=0.02)
+    assert own["force_length_multiplier"][0, i] > 0.7
 
 
 def _off_range_problem(n=4):

@@ -551,7 +551,9 @@ def process_jump(job: JumpJob) -> dict:
     if model.muscles is not None:
         so = log.run("static optimisation", lambda: cache.run(
             "so", ("so-v2 (the model's De Groote curve widths, torque-driven arms)", digest(q), digest(qd),
-                   digest(est.id_result.generalized_forces.values), model.name, SO_SETTINGS),
+                   digest(est.id_result.generalized_forces.values), model.name, SO_SETTINGS,
+                   digest(model.muscles.optimal_fiber_length, model.muscles.tendon_slack_length,
+                          model.muscles.max_isometric_force)),
             lambda: _so(model, q, qd, est.id_result.generalized_forces, t)))
 
     from takeoff.kinematics.motion import rotational_mask
