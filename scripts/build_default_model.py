@@ -30,23 +30,11 @@ LENGTH_REFERENCE = ROOT.parent / "shared" / "data" / "dropjump_subject4" / "opti
 def calibrated(doc: dict, osim: str, reference: str) -> dict:
     """The model document with its muscles' length parameters scaled to ``osim``'s geometry against
     ``reference`` (takeoff.model.muscle_calibration), the factors in its import report and provenance."""
-    import numpy as np
+    from takeoff.model.muscle_calibration import calibrated_document
 
-    from takeoff.model.muscle_calibration import calibrate_muscle_lengths
-    from takeoff.model.muscles import MuscleSet
-
-    muscles, report = calibrate_muscle_lengths(MuscleSet.from_dict(doc["muscles"]), osim, reference)
-    doc = {**doc, "muscles": muscles.to_dict()}
-    doc["import_report"] = {**doc.get("import_report", {}), "muscle_length_calibration": {
-        "reference": Path(reference).name, "muscles": report}}
-    f = np.array([r["factor"] for r in report.values()])
-    doc["provenance"] = {**doc.get("provenance", {}), "muscle_lengths": (
-        f"optimal fibre and tendon slack lengths of {len(f)} leg muscles scaled per muscle ({f.min():.3f}-"
-        f"{f.max():.3f}) to follow the normalised fibre lengths of {Path(reference).name} (OpenCap's "
-        "LaiUhlrich2022, scaled by OpenSim): takeoff.model.muscle_calibration")}
-    print(f"{len(f)} muscles' length parameters scaled by {f.min():.3f}-{f.max():.3f}; mean deviation from the "
-          f"reference's normalised fibre lengths {np.mean([r['deviation_before'] for r in report.values()]):.3f} "
-          f"-> {np.mean([r['deviation_after'] for r in report.values()]):.3f}")
+    doc, summary = calibrated_document(doc, osim, reference)
+    doc["provenance"]["muscle_lengths"] += " (the reference: OpenCap's LaiUhlrich2022, scaled by OpenSim)"
+    print(summary)
     return doc
 
 

@@ -53,3 +53,58 @@ def test_default_models_shank_muscles_work_near_their_optimal_length(side):
     # muscle more than 0.01 further off (the factor minimises the length residual, not this figure)
     before, after = (np.array([r[k] for r in report.values()]) for k in ("deviation_before", "deviation_after"))
     assert after.mean() < 0.3 * before.mean() and np.all(after <= before + 0.01)
+
+
+def _unscaled_soleus(model):
+    """The default model with its soleus' lengths back at Pose2Sim's (the calibration factor undone)."""
+    from dataclasses import replace
+
+    ms = model.require_muscles()
+    f = np.ones(len(ms.names))
+    for side in "rl":
+        f[ms.index(f"soleus_{side}")] = model.import_report["muscle_length_calibration"]["muscles"][
+            f"soleus_{side}"]["factor"]
+    return model.with_muscles(replace(ms, optimal_fiber_length=ms.optimal_fiber_length / f,
+                                      tendon_slack_length=ms.tendon_slack_length / f))
+
+
+def test_stretched_fibres_at_the_default_pose_are_found():
+    """With Pose2Sim's soleus lengths the soleus' fibre lies at 1.74 optimal lengths standing; the default model's
+    leg muscles lie within 1.6 (only two lumbar external obliques, which no reference scales, reach 1.67)."""
+    from takeoff.model.muscle_calibration import stretched_at_default_pose
+
+    model = load_model()
+    found = dict(stretched_at_default_pose(_unscaled_soleus(model)))
+    assert found["soleus_r"] == pytest.approx(1.74, abs=0.02) and found["soleus_l"] == pytest.approx(1.74, abs=0.02)
+    assert {n for n, _ in stretched_at_default_pose(model)} <= {"EO5_r", "EO5_l"}
+
+
+def test_model_import_warns_of_stretched_fibres_and_rescales_with_a_reference(tmp_path, capsys, monkeypatch):
+    """``takeoff model import`` (import_osim and the OpenSim sampling monkeypatched: no opensim needed) warns of
+    muscles stretched at the default pose and names --length-reference; with it the lengths are scaled, the
+    factors are in the written model's import report, and the warning is gone for them."""
+    import takeoff.model as tm
+    import takeoff.model.muscle_calibration as mc
+    from cli import main
+
+    model = load_model()
+    stretched = _unscaled_soleus(model)
+    monkeypatch.setattr(tm, "import_osim", lambda *a, **k: stretched)
+    osim = tmp_path / "m.osim"
+    osim.write_text("<OpenSimDocument/>")
+    assert main(["model", "import", str(osim), "--out", str(tmp_path / "a.json")]) == 0
+    err = capsys.readouterr().err
+    assert "soleus_r 1.7" in err and "--length-reference" in err
+
+    report = {"soleus_r": {"factor": 1.106, "rms_m": 0.001, "deviation_before": 0.7, "deviation_after": 0.01}}
+    monkeypatch.setattr(mc, "calibrate_muscle_lengths", lambda ms, src, ref: (model.require_muscles(), report))
+    ref = tmp_path / "ref.osim"
+    ref.write_text("<OpenSimDocument/>")
+    assert main(["model", "import", str(osim), "--out", str(tmp_path / "b.json"), "--length-reference",
+                 str(ref)]) == 0
+    out, err = capsys.readouterr()
+    assert "length parameters scaled" in out and "soleus" not in err
+    written = load_model(tmp_path / "b.json")
+    assert written.import_report["muscle_length_calibration"] == {"reference": "ref.osim", "muscles": report}
+    i = written.muscles.index("soleus_r")
+    assert written.muscles.tendon_slack_length[i] == pytest.approx(model.muscles.tendon_slack_length[i])

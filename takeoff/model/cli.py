@@ -29,6 +29,10 @@ def register(subparsers) -> None:
     imp.add_argument("--cache-dir", default=None, metavar="DIR",
                      help="keep the sampled OpenSim muscle paths and the walks that screen them for jumps here, "
                           "and reuse them on the next import")
+    imp.add_argument("--length-reference", default=None, metavar="OSIM",
+                     help="scale each muscle's optimal fibre and tendon slack lengths so that its normalised fibre "
+                          "lengths follow this model's (same muscle names; one scaled by OpenSim), for a skeleton "
+                          "scaled without its muscles (takeoff.model.muscle_calibration)")
     imp.set_defaults(func=_import)
 
     exp = sub.add_parser("export", help="write a takeoff model file as an OpenSim .osim model (skeleton, markers, "
@@ -102,6 +106,7 @@ def _stage(label: str):
 
 
 def _import(args) -> int:
+    from takeoff.errors import InputError
     from takeoff.fileio import check_outputs
     from takeoff.model import import_osim, save_model
 
@@ -124,6 +129,27 @@ def _import(args) -> int:
     with _stage(f"importing {args.osim} ({what}{checks})"):
         model = import_osim(args.osim, muscles=muscles, check_poses=args.check_poses,
                             muscle_cache_dir=args.cache_dir)
+    from takeoff.model.muscle_calibration import stretched_at_default_pose
+
+    if args.length_reference:
+        if model.muscles is None:
+            raise InputError("--length-reference scales muscles, but the import has none (--muscles none)",
+                             args.osim)
+        from takeoff.model.model import model_from_dict
+        from takeoff.model.muscle_calibration import calibrated_document
+
+        with _stage(f"scaling the muscles' length parameters against {args.length_reference}"):
+            doc, summary = calibrated_document(model.document, args.osim, args.length_reference)
+            model = model_from_dict(doc, model.path)
+        print(summary)
+    stretched = stretched_at_default_pose(model)
+    if stretched:
+        listing = ", ".join(f"{n} {v:.2f}" for n, v in stretched[:6]) + (f" and {len(stretched) - 6} more"
+                                                                         if len(stretched) > 6 else "")
+        print(f"warning: with a rigid tendon, {len(stretched)} muscles' fibres lie beyond 1.6 optimal lengths at "
+              f"the default pose ({listing}): their tendon slack lengths do not fit the skeleton (scaled without "
+              "its muscles?), and static optimisation will find them weak; --length-reference MODEL.osim (a model "
+              "with the same muscles scaled by OpenSim) rescales them", file=sys.stderr)
     with _stage(f"writing {args.out}"):
         save_model(model, args.out)
     print(f"wrote {args.out}")

@@ -88,3 +88,40 @@ def calibrate_muscle_lengths(muscle_set, source_osim: str | Path, reference_osim
     report = {n: {"factor": float(s[k]), "rms_m": float(rms[k]), "deviation_before": float(before[k]),
                   "deviation_after": float(after[k])} for k, n in enumerate(names)}
     return replace(muscle_set, optimal_fiber_length=new_lo, tendon_slack_length=new_ls), report
+
+
+def calibrated_document(doc: dict, source_osim: str | Path, reference_osim: str | Path) -> tuple[dict, str]:
+    """A model document (``Model.document``) whose muscles' length parameters are scaled by
+    ``calibrate_muscle_lengths``; the factors go into its ``import_report.muscle_length_calibration`` and a line
+    into its provenance. Returns (document, a one-line summary)."""
+    from takeoff.model.muscles import MuscleSet
+
+    muscles, report = calibrate_muscle_lengths(MuscleSet.from_dict(doc["muscles"]), source_osim, reference_osim)
+    f = np.array([r["factor"] for r in report.values()])
+    before, after = (float(np.mean([r[k] for r in report.values()])) for k in ("deviation_before", "deviation_after"))
+    doc = {**doc, "muscles": muscles.to_dict(),
+           "import_report": {**doc.get("import_report", {}), "muscle_length_calibration": {
+               "reference": Path(reference_osim).name, "muscles": report}},
+           "provenance": {**doc.get("provenance", {}), "muscle_lengths": (
+               f"optimal fibre and tendon slack lengths of {len(f)} muscles scaled per muscle ({f.min():.3f}-"
+               f"{f.max():.3f}) to follow the normalised fibre lengths of {Path(reference_osim).name}: "
+               "takeoff.model.muscle_calibration")}}
+    return doc, (f"{len(f)} muscles' length parameters scaled by {f.min():.3f}-{f.max():.3f}; mean deviation from "
+                 f"the reference's normalised fibre lengths {before:.3f} -> {after:.3f}")
+
+
+STRETCHED = 1.6   # a fibre beyond this many optimal lengths at the default pose (rigid tendon) is suspect
+
+
+def stretched_at_default_pose(model, limit: float = STRETCHED) -> list[tuple[str, float]]:
+    """(muscle, normalised fibre length) of the model's muscles whose fibres, with a rigid tendon, lie beyond
+    ``limit`` optimal lengths at the model's default pose, longest first: in a standing pose no muscle should,
+    so these point to tendon slack lengths that do not fit the skeleton (one scaled without its muscles)."""
+    ms = model.muscles
+    if ms is None:
+        return []
+    q = np.asarray(model.default_q, dtype=float)
+    sel = [model.coordinate_names.index(c) for c in ms.coordinate_names]
+    lengths, _ = ms.evaluate(q[None, sel])
+    lf = normalised_fibre_length(lengths[0], ms.optimal_fiber_length, ms.tendon_slack_length, ms.pennation_at_optimal)
+    return sorted(((n, float(v)) for n, v in zip(ms.names, lf) if v > limit), key=lambda x: -x[1])
