@@ -46,7 +46,8 @@ def main() -> int:
         log = run_opensim_so(stem, t0, t1, tmp / "osim_so", args.max_iterations)
         wall = time.perf_counter() - start
         for t, f in sorted(parse_frames(log).items()):
-            print(f"  t {t:.4f} s  constraint violation {f['violation']:.2e}  cost {f['cost']:.2f}")
+            print(f"  t {t:.4f} s  constraint violation {f['violation']:.2e}  cost {f['cost']:.2f}"
+                  + ("  (OpenSim: the optimizer could not find a solution)" if f["failed"] else ""))
         fig = compare_with_opensim(tmp / "osim_so", f"{stem}_so_activations.sto", log)
     print(f"  {len(fig['converged'])} of {fig['frames']} frames converged; {wall:.1f} s in all "
           f"({wall / max(fig['frames'], 1):.1f} s per frame, model loading included)")

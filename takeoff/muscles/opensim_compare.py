@@ -50,30 +50,41 @@ def run_opensim_so(stem: str | Path, t0: float, t1: float, out_dir: str | Path, 
     return proc.stdout + proc.stderr
 
 
+FAILED = "The optimizer could not find a solution at time = "
+
+
 def parse_frames(log: str) -> dict[float, dict[str, float]]:
-    """time (s, rounded to 1e-6) -> {"cost", "violation"}: the tool's per-frame log lines
-    (``time = T Performance = P Constraint violation = V``)."""
-    out = {}
+    """time (s, rounded to 1e-6) -> {"cost", "violation", "failed"}: the tool's per-frame log lines
+    (``time = T Performance = P Constraint violation = V``), failed where it also warned that ``the optimizer
+    could not find a solution`` at T (IPOPT stopped, e.g. "Restoration failed"): then it records its last
+    iterate, which may meet the constraints and still be no optimum."""
+    out, failed = {}, set()
     for line in log.splitlines():
+        if FAILED in line:
+            failed.add(round(float(line.split(FAILED, 1)[1].strip().rstrip(".")), 6))
         if line.startswith("time = ") and "Performance = " in line and "Constraint violation = " in line:
             words = line.split()
             out[round(float(words[2]), 6)] = {"cost": float(words[5]), "violation": float(line.rsplit("=", 1)[1])}
+    for t, f in out.items():
+        f["failed"] = t in failed
     return out
 
 
 def compare_with_opensim(so_dir: str | Path, ours_sto: str | Path, log: str, prefix: str = "bench") -> dict:
     """Figures of OpenSim's StaticOptimization in ``so_dir`` against takeoff's activations ``ours_sto``.
 
-    Returns: frames, converged (times whose violation < CONVERGED), rms_all (all common muscles, converged
-    frames), rms_major (muscle -> RMS, the 28 major leg muscles), peak_major_activation (takeoff's, max),
-    max_leg_reserve (N·m, hips / knees / ankles / L5-S1), reserves (name -> max |force|, N·m or N),
+    Returns: frames, converged (times whose violation < CONVERGED and whose optimisation did not fail), rms_all (all
+    common muscles, converged frames), rms_major (muscle -> RMS, the 28 major leg muscles), peak_major_activation
+    (takeoff's, max), max_leg_reserve (N·m, hips / knees / ankles / L5-S1), reserves (name -> max |force|, N·m or N),
     max_time_offset (s, takeoff's nearest frames)."""
     so_dir = Path(so_dir)
     act = read_storage(so_dir / f"{prefix}_StaticOptimization_activation.sto")
     force = read_storage(so_dir / f"{prefix}_StaticOptimization_force.sto")
     ours = read_storage(ours_sto)
-    violations = {t: f["violation"] for t, f in parse_frames(log).items()}
-    ok = [i for i, t in enumerate(act.time) if violations.get(round(float(t), 6), np.inf) < CONVERGED]
+    frames = parse_frames(log)
+    violations = {t: f["violation"] for t, f in frames.items()}
+    ok = [i for i, t in enumerate(act.time) if violations.get(round(float(t), 6), np.inf) < CONVERGED
+          and not frames[round(float(t), 6)]["failed"]]
     out = {"frames": len(act.time), "converged": [float(act.time[i]) for i in ok], "violations": violations}
     if not ok:
         return out
