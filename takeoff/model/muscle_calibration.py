@@ -47,15 +47,27 @@ def length_scale_factors(lengths, reference_normalised, l_opt, l_slack, pennatio
     return s, np.sqrt(np.mean((s * base - lengths) ** 2, axis=0))
 
 
+def _lengths(geo, names: list[str], coords: list[str], q: np.ndarray) -> np.ndarray:
+    """(n, m) OpenSim's musculotendon lengths of muscles ``names`` at poses q (n, len(coords)) of an open
+    ``OsimGeometry``."""
+    idx = [geo.muscle_names.index(n) for n in names]
+    out = np.empty((len(q), len(idx)))
+    for k in range(len(q)):
+        geo.set_pose(coords, q[k])
+        out[k] = geo.lengths(idx)
+    return out
+
+
 def calibrate_muscle_lengths(muscle_set, source_osim: str | Path, reference_osim: str | Path,
                              n_poses: int = N_POSES, seed: int = 0):
     """``muscle_set`` (imported from ``source_osim``) with the optimal fibre and tendon slack lengths of every
     muscle that ``reference_osim`` also has, on coordinates it also has, scaled by ``length_scale_factors`` (the
     module doc). Both models' lengths come from OpenSim (``opensim`` must be importable in this process), at
-    ``n_poses`` poses drawn uniformly within both models' ranges of those coordinates, the others at 0. Returns
+    ``n_poses`` poses drawn uniformly within both models' ranges of those coordinates, the others at their
+    defaults. Returns
     (MuscleSet, report: {muscle: {"factor", "rms_m", "deviation_before", "deviation_after"}}, the last two
     the mean |normalised fibre length - the reference's| over the poses)."""
-    from takeoff.model.osim_muscles import OsimGeometry, reference_geometry
+    from takeoff.model.osim_muscles import OsimGeometry
 
     ref, src = OsimGeometry(reference_osim), OsimGeometry(source_osim)
     ref_coords = set(ref.coord_by_name)
@@ -73,8 +85,7 @@ def calibrate_muscle_lengths(muscle_set, source_osim: str | Path, reference_osim
     q = lo_hi[:, 0] + (lo_hi[:, 1] - lo_hi[:, 0]) * np.random.default_rng(seed).random((n_poses, len(coords)))
     names = [n for _, n, _ in chosen]
     idx = np.array([i for i, _, _ in chosen])
-    lengths, _ = reference_geometry(source_osim, names, coords, q)
-    ref_lengths, _ = reference_geometry(reference_osim, names, coords, q)
+    lengths, ref_lengths = _lengths(src, names, coords, q), _lengths(ref, names, coords, q)
     rp = np.array([[m.getOptimalFiberLength(), m.getTendonSlackLength(), m.getPennationAngleAtOptimalFiberLength()]
                    for m in (ref.muscles[ref.muscle_names.index(n)] for n in names)])
     lf_ref = normalised_fibre_length(ref_lengths, rp[:, 0], rp[:, 1], rp[:, 2])
