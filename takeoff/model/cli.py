@@ -129,7 +129,7 @@ def _import(args) -> int:
     with _stage(f"importing {args.osim} ({what}{checks})"):
         model = import_osim(args.osim, muscles=muscles, check_poses=args.check_poses,
                             muscle_cache_dir=args.cache_dir)
-    from takeoff.model.muscle_calibration import stretched_at_default_pose
+    from takeoff.model.muscle_calibration import STRETCHED, stretched_at_default_pose
 
     if args.length_reference:
         if model.muscles is None:
@@ -146,10 +146,10 @@ def _import(args) -> int:
     if stretched:
         listing = ", ".join(f"{n} {v:.2f}" for n, v in stretched[:6]) + (f" and {len(stretched) - 6} more"
                                                                          if len(stretched) > 6 else "")
-        print(f"warning: with a rigid tendon, {len(stretched)} muscles' fibres lie beyond 1.6 optimal lengths at "
-              f"the default pose ({listing}): their tendon slack lengths do not fit the skeleton (scaled without "
-              "its muscles?), and static optimisation will find them weak; --length-reference MODEL.osim (a model "
-              "with the same muscles scaled by OpenSim) rescales them", file=sys.stderr)
+        print(f"warning: with a rigid tendon, {len(stretched)} muscles' fibres lie beyond {STRETCHED:g} optimal "
+              f"lengths at the default pose ({listing}): their tendon slack lengths do not fit the skeleton "
+              "(scaled without its muscles?), and static optimisation will find them weak; --length-reference "
+              "MODEL.osim (a model with the same muscles scaled by OpenSim) rescales them", file=sys.stderr)
     with _stage(f"writing {args.out}"):
         save_model(model, args.out)
     print(f"wrote {args.out}")

@@ -83,8 +83,12 @@ def compare_with_opensim(so_dir: str | Path, ours_sto: str | Path, log: str, pre
     ours = read_storage(ours_sto)
     frames = parse_frames(log)
     violations = {t: f["violation"] for t, f in frames.items()}
-    ok = [i for i, t in enumerate(act.time) if violations.get(round(float(t), 6), np.inf) < CONVERGED
-          and not frames[round(float(t), 6)]["failed"]]
+
+    def converged(t) -> bool:
+        f = frames.get(round(float(t), 6))
+        return f is not None and f["violation"] < CONVERGED and not f["failed"]
+
+    ok = [i for i, t in enumerate(act.time) if converged(t)]
     out = {"frames": len(act.time), "converged": [float(act.time[i]) for i in ok], "violations": violations}
     if not ok:
         return out
