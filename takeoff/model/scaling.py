@@ -262,8 +262,9 @@ def with_equipment(model, equipment_kg: float):
     """A new Model carrying the skis, bindings and boots (``equipment_kg``, kg in all): half on each foot, as a
     point mass at the foot's 2nd-metatarsal contact point (where the GRF acts; the boot's mass lies around it
     and a jumping ski's centre of mass a little ahead of the boot's toe). The feet's mass, CoM and inertia about
-    the new CoM follow (parallel axes). The skis' own inertia about their centre (a 2.5 m ski: ~1.6 kg·m² in
-    pitch and yaw) is left out. 0 returns ``model`` itself."""
+    the new CoM follow (parallel axes). The skis' own inertia about their centre (a 2.5 kg, 2.5 m ski: 1.3 kg·m²
+    in pitch and yaw) is left out: the table holds the ski's orientation, and in the air the keypoints' foot
+    rotation is too noisy to carry it (measured: the user guide, ``equipment_kg``). 0 returns ``model`` itself."""
     from takeoff.model.model import model_from_dict
 
     if not np.isfinite(equipment_kg) or equipment_kg < 0:
