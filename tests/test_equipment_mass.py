@@ -47,3 +47,24 @@ def test_session_toml_equipment_kg(tmp_path):
     _session(tmp_path, _edit("mass_kg = 60.0", "mass_kg = 60.0\nequipment_kg = 95", BASE))
     with pytest.raises(InputError, match=re.escape("equipment_kg must be 0-30 kg (skis, bindings and boots")):
         load_session(tmp_path)
+
+
+def test_the_ski_inertia_benchmark_turns_the_right_ski_with_the_right_ankle():
+    """benchmarks/bench_ski_inertia.py's torque: the right ankle alone accelerating at 20 rad/s² from rest turns
+    the right ski about an axis nearly across it (I alpha, I = m L^2/12 = 1.25 kg·m²), the left ski not at all."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_ski_inertia.py"
+    spec = importlib.util.spec_from_file_location("bench_ski_inertia", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    model = load_model()
+    q = model.default_q[None]
+    qdd = np.zeros_like(q)
+    qdd[0, model.coordinate_index("ankle_angle_r")] = 20.0
+    tau = bench.ski_torques(model, q, np.zeros_like(q), qdd, 2.5, 2.45)
+    assert tau.shape == (1, 2, 3)
+    inertia = 2.5 * 2.45 ** 2 / 12
+    assert 0.9 * inertia * 20 < np.linalg.norm(tau[0, 0]) <= inertia * 20 * (1 + 1e-9)
+    np.testing.assert_allclose(tau[0, 1], 0.0, atol=1e-9)
