@@ -96,6 +96,50 @@ def test_mcap_reads_back(tmp_path):
     assert len(summary.schemas) == len({s.name for s in summary.schemas.values()})   # one record per schema
 
 
+def _foxglove_field_type(schema: dict, name: str) -> str:
+    """What Foxglove's and Lichtblick's ``parseJsonSchema`` (mcap-support) makes of one property: it switches on
+    the property's "type" as one value (boolean, string, number, integer, object, array) and throws "Unsupported
+    type" on anything else, a list such as ["number", "null"] included, which loses the whole topic."""
+    kind = schema["properties"][name].get("type")
+    if kind not in ("boolean", "string", "number", "integer", "object", "array"):
+        raise AssertionError(f"Foxglove/Lichtblick: Unsupported type {json.dumps(kind)} for {name}")
+    return kind
+
+
+def test_plot_topics_parse_in_foxglove_and_lichtblick(tmp_path):
+    """Every /plot schema is one Foxglove and Lichtblick can parse (a single "type" per field: the earlier
+    ["number", "null"] made them throw and drop every plot topic), and every message fits it: numbers only, a
+    value that is not finite (a GRF after release, a failed frame) left out of its frame's message, no null."""
+    from mcap.reader import make_reader
+
+    r = example_result()
+    normal = r.grf["right"].force.copy()
+    normal[3:5] = np.nan
+    r = replace(r, grf={**r.grf, "right": replace(r.grf["right"], force=normal)})
+    out = write_mcap(r, tmp_path / "jump.mcap", images=False)
+    with open(out, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        schemas = {c.topic: json.loads(summary.schemas[c.schema_id].data) for c in summary.channels.values()
+                   if c.topic.startswith("/plot/")}
+        assert len(schemas) >= 8
+        for topic, schema in schemas.items():
+            assert schema["type"] == "object", topic
+            assert {_foxglove_field_type(schema, f) for f in schema["properties"]} == {"number"}, topic
+        seen = {}
+        for _, channel, message in reader.iter_messages(topics=list(schemas)):
+            row = json.loads(message.data, parse_constant=lambda c: pytest.fail(f"{c} in {channel.topic}"))
+            props = schemas[channel.topic]["properties"]
+            assert set(row) <= set(props), channel.topic
+            assert all(type(v) in (int, float) for v in row.values()), (channel.topic, row)
+            seen.setdefault(channel.topic, []).append(row)
+    grf = seen["/plot/grf"]
+    assert len(grf) == r.n_frames
+    assert "right_normal_N" not in grf[3] and "right_normal_N" not in grf[4] and "left_normal_N" in grf[3]
+    assert grf[2]["right_normal_N"] == pytest.approx(r.grf["right"].force[2, 1])
+    assert all("time_to_release_s" in m for m in grf) and all("time_s" in m for m in seen["/plot/quality"])
+
+
 def test_mcap_images_are_the_frames_the_keypoints_came_from(tmp_path):
     """A clip analysed from synchronised frame 3 on, with cam1's video shifted by +1.4 frames: the image
     logged with analysed frame i is video frame round(3 + i + 1.4), and it is logged at that frame's time,

@@ -137,11 +137,15 @@ def _series_groups(r: JumpResult) -> dict[str, dict[str, np.ndarray]]:
 
 
 def _json_schema(fields: list[str]) -> bytes:
+    """A /plot group's JSON Schema: every field a plain number. Foxglove's and Lichtblick's JSON Schema parser
+    (``parseJsonSchema`` in their mcap-support) takes a single "type" per field and throws on a list such as
+    ["number", "null"], which loses the whole topic; so a value that is not finite is left out of its frame's
+    message instead of written as null (no field is required)."""
     props = {"time_s": {"type": "number", "description": "synchronised video time, s"},
-             "time_to_release_s": {"type": ["number", "null"],
+             "time_to_release_s": {"type": "number",
                                    "description": "time from the release from the table, s (the report's time axis)"}}
-    props.update({f: {"type": ["number", "null"]} for f in fields})
-    return json.dumps({"type": "object", "properties": props}).encode()
+    props.update({f: {"type": "number"} for f in fields})
+    return json.dumps({"type": "object", "properties": props, "required": ["time_s"]}).encode()
 
 
 def video_frame_indices(time: np.ndarray, fps: float, offset: float) -> np.ndarray:
@@ -306,8 +310,10 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
             ns = base_ns + _ns(float(r.time[i]))
             # --- time series
             for name, fields in groups.items():
-                row = {"time_s": float(r.time[i]), "time_to_release_s": to_release[i]}
-                row.update({k: (None if not np.isfinite(v[i]) else float(v[i])) for k, v in fields.items()})
+                row = {"time_s": float(r.time[i])}
+                if to_release[i] is not None:
+                    row["time_to_release_s"] = to_release[i]
+                row.update({k: float(v[i]) for k, v in fields.items() if np.isfinite(v[i])})
                 raw.add_message(channel_id=json_channels[name], log_time=ns, publish_time=ns, sequence=i,
                                 data=json.dumps(row).encode())
             # --- transforms
