@@ -88,8 +88,8 @@ def run_process(args) -> int:
 
 
 # what a run leaves, printed at its end (process and demo)
-OUTPUTS_LINE = ("outputs in {out}: jumps/*.mcap (Foxglove/Lichtblick), athletes/*_report.pdf and *_summary.csv, "
-                "session_summary.csv, run.log")
+OUTPUTS_LINE = ("outputs in {out}: jumps/*.mcap (Foxglove/Lichtblick; import takeoff_layout.json there once for a "
+                "ready-made layout), athletes/*_report.pdf and *_summary.csv, session_summary.csv, run.log")
 
 
 def run_validate(args) -> int:

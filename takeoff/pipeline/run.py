@@ -70,12 +70,16 @@ def run_session(folder: str | Path, out: str | Path | None = None, jobs: int = 1
     _athlete_outputs(session, rows, failed_by_athlete, out)
     session_rows = _merge_with_earlier_rows(session, out, rows) if only is not None else rows
     _write_session_summary(out, session_rows)
+    from takeoff.outputs.foxglove_layout import write_layout
+
+    write_layout(out / LAYOUT_FILE, session.cameras.names)
     _log(out, session, outcomes, rows, time.perf_counter() - start)
     if not quiet:
         print(summary_table(rows))
     return {"rows": rows, "out": str(out), "failed": sum(not o.ok for o in outcomes)}
 
 
+LAYOUT_FILE = "takeoff_layout.json"   # the Foxglove / Lichtblick layout for the jumps' MCAP logs
 MARKER = ".takeoff-results"   # in every output folder takeoff writes: the session whose results it holds
 INPUT_FOLDERS = ("videos", "calibration", "keypoints")
 
