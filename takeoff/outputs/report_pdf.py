@@ -77,6 +77,15 @@ def _plot_jumps(ax, results, getter, ylabel, title, scale=1.0):
     return curves
 
 
+def _shade_air(ax):
+    """Shade the time after release (t > 0): in the air the dynamics rest on the flight's few frames and are less
+    reliable (the README's synthetic check: hip moments 1.3 N·m/kg RMS off there, 0.5 on the table)."""
+    lo, hi = ax.get_xlim()
+    if hi > 0:
+        ax.axvspan(0, hi, color="0.92", zorder=0, lw=0)
+        ax.set_xlim(lo, hi)
+
+
 def _table(ax, header, rows, fontsize=8, col_widths=None):
     ax.axis("off")
     tbl = ax.table(cellText=rows, colLabels=header, loc="upper center", cellLoc="center", colWidths=col_widths)
@@ -235,7 +244,8 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
 
         # --- joint moments
         fig, axes = plt.subplots(2, 2, figsize=A4_LANDSCAPE, constrained_layout=True)
-        fig.suptitle("Joint moments (right side, N·m/kg)", fontsize=14, wrap=True)
+        fig.suptitle("Joint moments (right side, N·m/kg); shaded: in the air, less reliable (the flight's few frames)",
+                     fontsize=14, wrap=True)
         for ax, (coord, label) in zip(axes.ravel(), MOMENTS):
             def get(r, c=coord):
                 for b in (c,) if isinstance(c, str) else c:
@@ -244,6 +254,7 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
                             return r.joint_moments[name] / r.athlete.mass_kg
                 return None
             _plot_jumps(ax, results, get, "moment (N·m/kg)", label)
+            _shade_air(ax)
         axes[0, 0].legend(fontsize=8)
         pdf.savefig(fig)
         plt.close(fig)
@@ -251,8 +262,8 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
         # --- muscles
         if any(r.activations is not None for r in results):
             fig, axes = plt.subplots(2, 3, figsize=A4_LANDSCAPE, constrained_layout=True)
-            fig.suptitle("Muscle activations (top) and torque contributions (bottom), right leg, mean of jumps",
-                         fontsize=13, wrap=True)
+            fig.suptitle("Muscle activations (top) and torque contributions (bottom), right leg, mean of jumps; "
+                         "shaded: in the air, less reliable", fontsize=13, wrap=True)
             for col, (group, (muscles, coord)) in enumerate(MUSCLE_GROUPS.items()):
                 ax_a, ax_t = axes[0, col], axes[1, col]
                 for m in muscles:
@@ -278,6 +289,8 @@ def write_athlete_report(results: list[JumpResult], path: str | Path, failed: li
                                 color="grey")
                 ax_a.set_title(group, fontsize=10)
                 ax_a.set_ylim(0, 1.05)
+                _shade_air(ax_a)
+                _shade_air(ax_t)
             pdf.savefig(fig)
             plt.close(fig)
 

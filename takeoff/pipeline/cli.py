@@ -113,7 +113,10 @@ def run_validate(args) -> int:
               f"GRF {e['grf_pct_bw']:.1f} % BW (normal {e['grf_normal_pct_bw']:.1f}, "
               f"along {e['grf_along_pct_bw']:.1f}; peak {e.get('peak_grf_normal_error_bw', float('nan')):+.2f} BW; "
               f"CoP {e.get('cop_mm', float('nan')):.0f} mm) | "
-              f"joint moments {e['joint_moments_nm_per_kg']:.2f} N·m/kg | aero {e['aero_force_n']:.1f} N | "
+              f"joint moments {e['joint_moments_nm_per_kg']:.2f} N·m/kg (in the air "
+              f"{e.get('joint_moments_flight_nm_per_kg', float('nan')):.2f} of "
+              f"{e.get('joint_moments_flight_truth_rms_nm_per_kg', float('nan')):.2f} RMS) | "
+              f"aero {e['aero_force_n']:.1f} N | "
               f"activations {e.get('activations_rms', float('nan')):.3f} | release frame {e['release_frame_error']}")
         nan = float("nan")
         print(f"{' ' * len(key)}  take-off velocity normal "

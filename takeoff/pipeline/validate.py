@@ -6,7 +6,8 @@ Errors (RMS over frames, against ``truth/<jump>.npz``):
 - GRF (% body weight): sum of both feet, normal and along the table, while on the table;
 - centre of pressure (mm): each foot's GRF point along the table, while on the table with more than 10 % BW;
 - the peak normal GRF (body weights, result - truth);
-- joint moments (N·m/kg): hip flexion, knee, ankle, both sides, while on the table;
+- joint moments (N·m/kg): hip flexion, knee, ankle, both sides, while on the table; and the same in the air
+  (the frames after release; with the truth's RMS there for scale);
 - aerodynamic force (N): total force vector;
 - activations: every muscle of the study's three groups;
 - the take-off figures: speed, velocity normal to the table and angle of the CoM at release; the forward angular
@@ -132,12 +133,14 @@ def jump_errors(result, truth: dict) -> dict:
     grf_true = (truth["grf_right"] + truth["grf_left"])[:n]
     loaded = contact & (grf_true[:, 1] > 0.1 * bw)
     mnames = list(truth["moment_names"])
-    mom = {}
+    mom, air, air_truth = {}, {}, {}
+    flight = ~contact   # the truth's: the clip starts on the table
     for c in MOMENT_COORDS:
         col = f"{c}_moment"
         if col in mnames and col in result.joint_moments:
-            mom[c] = (result.joint_moments[col][:n] - truth["moments"][:n, mnames.index(col)])[contact] \
-                / float(truth["mass"])
+            true = truth["moments"][:n, mnames.index(col)] / float(truth["mass"])
+            diff = result.joint_moments[col][:n] / float(truth["mass"]) - true
+            mom[c], air[c], air_truth[c] = diff[contact], diff[flight], true[flight]
     aero = sum(np.nan_to_num(p.force) for p in result.aero.values())[:n]
     out = {
         "points_3d_mm": 1000 * _rms(d),
@@ -153,6 +156,12 @@ def jump_errors(result, truth: dict) -> dict:
                                      if contact.any() else float("nan")),
         "joint_moments_nm_per_kg": _rms(np.concatenate(list(mom.values()))) if mom else float("nan"),
         "joint_moments_nm_per_kg_per_coordinate": {k: _rms(v) for k, v in mom.items()},
+        # in the air (after release): the flight's few frames, low-passed apart from the push
+        "joint_moments_flight_nm_per_kg": _rms(np.concatenate(list(air.values()))) if air else float("nan"),
+        "joint_moments_flight_truth_rms_nm_per_kg": (_rms(np.concatenate(list(air_truth.values()))) if air_truth
+                                                     else float("nan")),
+        "joint_moments_flight_nm_per_kg_per_coordinate": {k: _rms(v) for k, v in air.items()},
+        "joint_moments_flight_truth_rms_nm_per_kg_per_coordinate": {k: _rms(v) for k, v in air_truth.items()},
         "aero_force_n": _rms(np.linalg.norm(aero - truth["aero_total"][:n], axis=1)),
         # the forward (head towards the skis) angular momentum about the CoM, kg m^2/s: RMS on the table, and the
         # take-off's (the first 0.1 s of the flight, takeoff.outputs.figures.takeoff_rotation)
