@@ -364,3 +364,27 @@ def test_skeleton_mismatch_suggests_the_skeleton_that_fits(pose2sim_demo):
     assert "halpe26 has 26 keypoints, the files have 33" in err.value.message
     assert 'set skeleton = "blazepose"' in err.value.message and "--skeleton blazepose" in err.value.message
     assert "which no known skeleton has" in skeleton_mismatch("coco17", 21)
+
+
+def test_validate_films_the_flight_it_is_asked_for(tmp_path, monkeypatch, capsys):
+    """``--flight-s``: the synthetic clips film that many seconds after release (the spec's flight_time); out of
+    0.05-0.5 s it is refused."""
+    import takeoff.pipeline.run as run_mod
+    import takeoff.synthetic.session as syn
+
+    specs = []
+
+    def fake_session(folder, **kwargs):
+        specs.append(kwargs["spec"])
+        Path(folder).mkdir(parents=True)
+        return Path(folder)
+
+    monkeypatch.setattr(syn, "write_synthetic_session", fake_session)
+    monkeypatch.setattr(run_mod, "run_session", lambda *a, **k: {"rows": []})
+    assert main(["validate", "--flight-s", "0.2", "--json"]) == 0
+    assert specs[-1].flight_time == 0.2 and json.loads(capsys.readouterr().out)["flight_s"] == 0.2
+    assert main(["validate"]) == 0
+    assert specs[-1].flight_time == 0.10
+    with pytest.raises(SystemExit):
+        main(["validate", "--flight-s", "0.01"])
+    assert "must be 0.05-0.5 s" in capsys.readouterr().err

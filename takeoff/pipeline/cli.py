@@ -28,6 +28,13 @@ def _non_negative(text: str) -> float:
     return value
 
 
+def _flight_seconds(text: str) -> float:
+    value = _non_negative(text)
+    if not 0.05 <= value <= 0.5:
+        raise argparse.ArgumentTypeError(f"must be 0.05-0.5 s, found {text}")
+    return value
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("init", help="write a commented session.toml template into a folder")
     p.add_argument("folder")
@@ -55,6 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed of the noise and missing points")
     p.add_argument("--camera-nudge-deg", type=_non_negative, default=0.0,
                    help="turn every camera by this much (random axis) after the calibration frame was filmed")
+    p.add_argument("--flight-s", type=_flight_seconds, default=0.10,
+                   help="seconds of flight the synthetic clips film after release (0.05-0.5; default 0.10)")
     p.add_argument("--out", help="keep the synthetic session and results here")
     p.add_argument("--json", action="store_true", help="print the errors as JSON")
     p.set_defaults(func=run_validate)
@@ -99,11 +108,11 @@ def run_validate(args) -> int:
     from takeoff.pipeline.validate import validate
 
     report = validate(args.noise, args.cameras, args.out, args.jumps, seed=args.seed,
-                      camera_nudge_deg=args.camera_nudge_deg)
+                      camera_nudge_deg=args.camera_nudge_deg, flight_s=args.flight_s)
     if args.json:
         print(json.dumps(to_jsonable(report), indent=1))
         return 0
-    print(f"synthetic take-off, {args.cameras} cameras, {args.noise} px noise"
+    print(f"synthetic take-off, {args.cameras} cameras, {args.noise} px noise, {args.flight_s:g} s of flight"
           + (f", cameras nudged {args.camera_nudge_deg} deg after calibration" if args.camera_nudge_deg else ""))
     for key, e in report["jumps"].items():
         if "error" in e:

@@ -182,28 +182,29 @@ def jump_errors(result, truth: dict) -> dict:
 
 
 def validate(noise_px: float = 2.0, n_cameras: int = 2, out: str | Path | None = None, jumps: int = 1,
-             quiet: bool = True, seed: int = 0, camera_nudge_deg: float = 0.0) -> dict:
+             quiet: bool = True, seed: int = 0, camera_nudge_deg: float = 0.0, flight_s: float = 0.10) -> dict:
     """Write a synthetic session (one athlete), process it, and return the errors of every stage per jump.
     camera_nudge_deg: every camera turned by this much after the calibration frame was filmed (so the
-    calibration no longer quite fits the jumps). out: the folder that keeps the session and its results
+    calibration no longer quite fits the jumps). flight_s: seconds of flight each clip films after release. out: the folder that keeps the session and its results
     (report["out"]); None: a temporary folder, removed before returning (report["out"] is None)."""
     from takeoff.outputs import load_result
     from takeoff.pipeline.run import run_session
+    from takeoff.synthetic.motion import TakeoffSpec
     from takeoff.synthetic.render import RenderSetup
     from takeoff.synthetic.session import DEMO_ATHLETES, write_synthetic_session
 
     if out is None:      # nowhere to keep it: a temporary folder, removed when done (also after an error)
         with tempfile.TemporaryDirectory(prefix="takeoff-validate-") as tmp:
-            report = validate(noise_px, n_cameras, tmp, jumps, quiet, seed, camera_nudge_deg)
+            report = validate(noise_px, n_cameras, tmp, jumps, quiet, seed, camera_nudge_deg, flight_s)
         report["out"] = None
         return report
     base = Path(out)
     setup = RenderSetup(n_cameras=n_cameras, noise_px=noise_px, seed=seed, camera_nudge_deg=camera_nudge_deg)
     session = write_synthetic_session(base / "session", athletes=DEMO_ATHLETES[:1], jumps_per_athlete=jumps,
-                                      setup=setup)
+                                      setup=setup, spec=TakeoffSpec(flight_time=flight_s))
     run = run_session(session, base / "results", images=False, quiet=quiet)
     report = {"noise_px": noise_px, "cameras": n_cameras, "seed": seed, "camera_nudge_deg": camera_nudge_deg,
-              "jumps": {}}
+              "flight_s": flight_s, "jumps": {}}
     for row in run["rows"]:
         key = f"{row['athlete']}_{row['jump']}"
         if row.get("status") != "ok":
