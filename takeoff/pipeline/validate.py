@@ -185,8 +185,9 @@ def validate(noise_px: float = 2.0, n_cameras: int = 2, out: str | Path | None =
              quiet: bool = True, seed: int = 0, camera_nudge_deg: float = 0.0, flight_s: float = 0.10) -> dict:
     """Write a synthetic session (one athlete), process it, and return the errors of every stage per jump.
     camera_nudge_deg: every camera turned by this much after the calibration frame was filmed (so the
-    calibration no longer quite fits the jumps). flight_s: seconds of flight each clip films after release. out: the folder that keeps the session and its results
-    (report["out"]); None: a temporary folder, removed before returning (report["out"] is None)."""
+    calibration no longer quite fits the jumps). flight_s: seconds of flight each clip films after release.
+    out: the folder that keeps the session and its results (report["out"]); None: a temporary folder, removed
+    before returning (report["out"] is None)."""
     from takeoff.outputs import load_result
     from takeoff.pipeline.run import run_session
     from takeoff.synthetic.motion import TakeoffSpec
