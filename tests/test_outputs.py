@@ -89,6 +89,11 @@ def test_mcap_reads_back(tmp_path):
                 assert "right_normal_BW" in decoded
             if channel.topic == "/scene":
                 assert {e.id for e in decoded.entities} == {"athlete", "forces", "table"}
+            if channel.topic == "/camera/cam1/keypoints":   # the points, and the stick figure between them
+                dots, sticks = decoded.points
+                assert sticks.type == sticks.LINE_LIST and len(sticks.points) % 2 == 0
+                assert len(sticks.points) >= 2 and len(dots.points) >= 2
+                assert {(q.x, q.y) for q in sticks.points} <= {(q.x, q.y) for q in dots.points}
     for topic in ("/scene", "/tf", "/camera/cam1/keypoints", "/camera/cam2/calibration", "/plot/grf",
                   "/plot/activations", "/camera/cam1/image"):
         assert counts[topic] == r.n_frames, topic

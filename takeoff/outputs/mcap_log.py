@@ -393,6 +393,14 @@ def write_mcap(result: JumpResult, path: str | Path, images: bool = True, image_
                     for x, y, conf in kp[i]:
                         if np.isfinite(x) and np.isfinite(y):
                             pa.points.append(Point2(x=float(x) * s, y=float(y) * s))
+                    # the stick figure over the video: the bones whose two keypoints this camera placed
+                    sticks = ann.points.add(type=PointsAnnotation.LINE_LIST, thickness=2.0,
+                                            outline_color=color(0.1, 0.6, 1.0))
+                    _stamp(sticks.timestamp, ns)
+                    for a, b in bones:
+                        if np.isfinite(kp[i][a, :2]).all() and np.isfinite(kp[i][b, :2]).all():
+                            sticks.points.extend([Point2(x=float(kp[i][a, 0]) * s, y=float(kp[i][a, 1]) * s),
+                                                  Point2(x=float(kp[i][b, 0]) * s, y=float(kp[i][b, 1]) * s)])
                     put(f"/camera/{cam.name}/keypoints", ann, ns, i)
                 got = pending.get(cam.name)
                 if got is not None and got[0] == i:
