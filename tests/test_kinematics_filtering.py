@@ -138,3 +138,26 @@ def test_derivatives_do_not_ring_at_a_break():
     # itself is 2.4 rad/s in 1/120 s)
     assert np.max(np.abs(qdd)) < 15.0
     assert np.all(np.abs(qd[b - 10:b] - 2.4) < 0.15) and np.all(np.abs(qd[b:]) < 0.01)
+
+
+def test_push_and_flight_derivatives_take_the_flight_from_the_whole_clip():
+    """The push's rows are the push low-passed on its own, the flight's rows the whole clip's low-pass; on a
+    12-frame flight whose acceleration steps at the release (2 Hz sway + push at +2, flight at -3 m/s²) the
+    flight's accelerations come out several times closer to the truth than from the flight filtered apart."""
+    from takeoff.kinematics.filtering import derivatives, push_and_flight_derivatives
+
+    fps, first = 120.0, 49
+    t = np.arange(61) / fps
+    tb, w = t[first], 2 * np.pi * 2.0
+    q = 0.3 * np.sin(w * t) + np.where(t < tb, t ** 2, tb ** 2 + 2 * tb * (t - tb) - 1.5 * (t - tb) ** 2)
+    qdd = -0.3 * w ** 2 * np.sin(w * t) + np.where(t < tb, 2.0, -3.0)
+    split = derivatives(q, t, 6.0, breaks=(first,))
+    whole = derivatives(q, t, 6.0)
+    got = push_and_flight_derivatives(q, t, 6.0, first)
+    for g, s, a in zip(got, split, whole):
+        np.testing.assert_array_equal(g[:first], s[:first])
+        np.testing.assert_array_equal(g[first:], a[first:])
+    rms = lambda x: float(np.sqrt(np.mean(x ** 2)))   # noqa: E731
+    assert rms(got[2][first:] - qdd[first:]) < 0.4 * rms(split[2][first:] - qdd[first:])
+    for g, a in zip(push_and_flight_derivatives(q, t, 6.0, None), whole):
+        np.testing.assert_array_equal(g, a)

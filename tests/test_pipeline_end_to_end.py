@@ -34,8 +34,9 @@ def test_validation_errors_stay_at_their_measured_level(validation):
     assert e["joint_angles_deg"] <= 3.0, e
     assert e["joint_moments_nm_per_kg"] < 0.6, e
     assert e["activations_rms"] < 0.2, e
-    # in the air (12 frames after release) the moments are less reliable: 0.81 N·m/kg RMS against the truth's 1.14
-    assert e["joint_moments_flight_nm_per_kg"] < 1.0 < e["joint_moments_flight_truth_rms_nm_per_kg"], e
+    # in the air (12 frames after release) the moments are less reliable: 0.71 N·m/kg RMS against the truth's 1.14
+    # (0.81 with the flight's frames low-passed apart from the push: the guard is that they are not)
+    assert e["joint_moments_flight_nm_per_kg"] < 0.76 < 1.0 < e["joint_moments_flight_truth_rms_nm_per_kg"], e
     assert e["cop_mm"] < 50.0, e
     assert abs(e["peak_grf_normal_error_bw"]) < 0.25, e           # measured -0.002 BW of 2.1
     assert e["points_3d_mm"] < 60.0

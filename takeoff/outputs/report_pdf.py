@@ -79,7 +79,7 @@ def _plot_jumps(ax, results, getter, ylabel, title, scale=1.0):
 
 def _shade_air(ax):
     """Shade the time after release (t > 0): in the air the dynamics rest on the flight's few frames and are less
-    reliable (the README's synthetic check: hip moments 1.3 N·m/kg RMS off there, 0.5 on the table)."""
+    reliable (the README's synthetic check: hip moments 1.1 N·m/kg RMS off there, 0.5 on the table)."""
     lo, hi = ax.get_xlim()
     if hi > 0:
         ax.axvspan(0, hi, color="0.92", zorder=0, lw=0)

@@ -457,6 +457,7 @@ def process_jump(job: JumpJob) -> dict:
     t = (first + np.arange(n)) / fps
 
     from takeoff.kinematics import derivatives, fill_gaps, optimal_cutoff, point_weights
+    from takeoff.kinematics.filtering import push_and_flight_derivatives
 
     gaps = log.run("gap filling", fill_gaps, tri.points, MAX_GAP_FRAMES, t, names)
     points = gaps.data
@@ -511,8 +512,10 @@ def process_jump(job: JumpJob) -> dict:
     sd_median = median_sd(sd, model)
     cutoff = cutoff_for(fit.per_frame.q)
     rel0 = first_release(model, fit.per_frame.q, cutoff)
-    # the low-pass runs on the contact and the flight apart: one filter over both would round off the push's end
-    q, qd, qdd = log.run("derivatives", derivatives, ik.q, t, cutoff, breaks=() if rel0 is None else (rel0 + 1,))
+    # the push low-passed on its own (one filter over the push and the flight would round off its end), the
+    # flight's frames from the low-pass over the whole clip (a dozen frames filtered apart are all filter edge)
+    q, qd, qdd = log.run("derivatives", push_and_flight_derivatives, ik.q, t, cutoff,
+                         None if rel0 is None else rel0 + 1)
 
     import aero_db
 
