@@ -141,7 +141,8 @@ def test_derivatives_do_not_ring_at_a_break():
 
 
 def test_push_and_flight_derivatives_take_the_flight_from_the_whole_clip():
-    """The push's rows are the push low-passed on its own, the flight's rows the whole clip's low-pass; on a
+    """The push's rows are the push low-passed on its own (padded "odd-long"), the flight's rows the whole clip's
+    low-pass; on a
     12-frame flight whose acceleration steps at the release (2 Hz sway + push at +2, flight at -3 m/s²) the
     flight's accelerations come out several times closer to the truth than from the flight filtered apart."""
     from takeoff.kinematics.filtering import derivatives, push_and_flight_derivatives
@@ -151,7 +152,7 @@ def test_push_and_flight_derivatives_take_the_flight_from_the_whole_clip():
     tb, w = t[first], 2 * np.pi * 2.0
     q = 0.3 * np.sin(w * t) + np.where(t < tb, t ** 2, tb ** 2 + 2 * tb * (t - tb) - 1.5 * (t - tb) ** 2)
     qdd = -0.3 * w ** 2 * np.sin(w * t) + np.where(t < tb, 2.0, -3.0)
-    split = derivatives(q, t, 6.0, breaks=(first,))
+    split = derivatives(q, t, 6.0, breaks=(first,), ends="odd-long")
     whole = derivatives(q, t, 6.0)
     got = push_and_flight_derivatives(q, t, 6.0, first)
     for g, s, a in zip(got, split, whole):
@@ -161,3 +162,22 @@ def test_push_and_flight_derivatives_take_the_flight_from_the_whole_clip():
     assert rms(got[2][first:] - qdd[first:]) < 0.4 * rms(split[2][first:] - qdd[first:])
     for g, a in zip(push_and_flight_derivatives(q, t, 6.0, None), whole):
         np.testing.assert_array_equal(g, a)
+
+
+def test_lowpass_odd_long_pads_over_twelve_filter_lengths():
+    """edges="odd-long": scipy's odd reflection over 12 x the filter's length (36 samples at order 4) instead of
+    3 x; capped at the segment's length less one; an unknown name is refused."""
+    from scipy.signal import filtfilt
+
+    from takeoff.kinematics.filtering import _design
+
+    rng = np.random.default_rng(1)
+    x = np.cumsum(rng.normal(size=(60, 2)), axis=0)
+    b, a = _design(120.0, 6.0, 4)
+    np.testing.assert_allclose(lowpass(x, 120.0, 6.0, edges="odd-long"),
+                               filtfilt(b, a, x, axis=0, padlen=36, padtype="odd"))
+    np.testing.assert_allclose(lowpass(x[:20], 120.0, 6.0, edges="odd-long"),
+                               filtfilt(b, a, x[:20], axis=0, padlen=19, padtype="odd"))
+    np.testing.assert_allclose(lowpass(x, 120.0, 6.0), filtfilt(b, a, x, axis=0, padlen=9, padtype="odd"))
+    with pytest.raises(ValueError, match="edges must be one of odd, odd-long"):
+        lowpass(x, 120.0, 6.0, edges="even")

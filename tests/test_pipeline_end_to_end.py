@@ -26,8 +26,8 @@ def validation(tmp_path_factory):
 
 def test_validation_errors_stay_at_their_measured_level(validation):
     """The issue's targets (2 cameras, 2 px): GRF <= 10 % BW RMS (measured 4.1 %) and joint angles <= 3 deg
-    (measured 2.56 deg); moments, activations and the CoP guarded near their measured level (0.33 N·m/kg, 0.09,
-    23 mm)."""
+    (measured 2.53 deg); moments, activations and the CoP guarded near their measured level (0.31 N·m/kg, 0.076,
+    29 mm)."""
     (key, e), = validation["jumps"].items()
     assert "error" not in e, e
     assert e["grf_pct_bw"] <= 10.0, e

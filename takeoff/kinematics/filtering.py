@@ -65,27 +65,36 @@ def _design(rate: float, cutoff: float, order: int):
     return b, a
 
 
-def lowpass(x: np.ndarray, rate: float, cutoff: float, order: int = 4) -> np.ndarray:
+def lowpass(x: np.ndarray, rate: float, cutoff: float, order: int = 4, edges: str = "odd") -> np.ndarray:
     """Zero-lag Butterworth low-pass of ``x`` along axis 0 (time). x: (n, ...) any units; rate Hz; cutoff Hz.
 
     NaN-separated segments are filtered separately; segments shorter than 4 samples are returned unchanged.
+    edges: the padding at each end, an odd reflection (value and slope kept) over "odd": 3 x the filter's
+    length (scipy's default, 9 samples for order 4), or "odd-long": 12 x (36 samples), which leaves less of the
+    filter's start-up transient in the first and last frames (at most the segment's length less one).
     """
     x = np.asarray(x, dtype=float)
     b, a = _design(rate, cutoff, order)
+    if edges not in PAD_LENGTHS:
+        raise ValueError(f"edges must be one of {', '.join(PAD_LENGTHS)}, found {edges!r}")
+    reach = PAD_LENGTHS[edges]
     flat = x.reshape(x.shape[0], -1)
     out = flat.copy()
     nan_rows = np.isnan(flat)
     if not nan_rows.any():
-        return _filt(b, a, flat).reshape(x.shape)
+        return _filt(b, a, flat, reach).reshape(x.shape)
     for j in range(flat.shape[1]):
         for s, e in nan_runs(~nan_rows[:, j]):
             if e - s >= 4:
-                out[s:e, j] = _filt(b, a, flat[s:e, j:j + 1])[:, 0]
+                out[s:e, j] = _filt(b, a, flat[s:e, j:j + 1], reach)[:, 0]
     return out.reshape(x.shape)
 
 
-def _filt(b, a, seg: np.ndarray) -> np.ndarray:
-    padlen = min(3 * max(len(a), len(b)), seg.shape[0] - 1)
+PAD_LENGTHS = {"odd": 3, "odd-long": 12}   # ``lowpass``'s edges -> the padding, in filter lengths
+
+
+def _filt(b, a, seg: np.ndarray, reach: int = 3) -> np.ndarray:
+    padlen = min(reach * max(len(a), len(b)), seg.shape[0] - 1)
     return filtfilt(b, a, seg, axis=0, padlen=padlen, padtype="odd")
 
 
@@ -153,8 +162,8 @@ def optimal_cutoff(data: np.ndarray, rate: float, cutoffs: np.ndarray | None = N
 MIN_FILTER_SEGMENT = 8  # frames: the shortest piece ``derivatives`` low-passes on its own
 
 
-def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: int = 4, breaks=()
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: int = 4, breaks=(),
+                ends: str = "odd") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Filtered q and its first two time derivatives, consistent with one filter.
 
     q: (n,) or (n, k) (rad or m); time: (n,) s, uniform; cutoff: Hz (None = no filtering, spline only).
@@ -165,7 +174,8 @@ def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: in
     the end of the push into the flight, and the rates may jump there as the force does); ignored where a piece
     would be shorter than ``MIN_FILTER_SEGMENT`` frames. Each piece gets its own low-pass and its own spline:
     one interpolating spline through the kink where two separately filtered pieces meet rings (accelerations
-    alternating in sign, tens of times their size, for several frames on either side).
+    alternating in sign, tens of times their size, for several frames on either side). ends: the low-pass's
+    padding at each piece's ends (``lowpass``'s ``edges``).
     """
     q = np.asarray(q, dtype=float)
     time = np.asarray(time, dtype=float)
@@ -180,7 +190,7 @@ def derivatives(q: np.ndarray, time: np.ndarray, cutoff: float | None, order: in
     edges.append(len(q))
     if cutoff is not None:
         for a, b in zip(edges[:-1], edges[1:]):
-            q_f[a:b] = lowpass(q[a:b], rate, cutoff, order)
+            q_f[a:b] = lowpass(q[a:b], rate, cutoff, order, edges=ends)
     flat = q_f.reshape(q.shape[0], -1)
     qd = np.full_like(flat, np.nan)
     qdd = np.full_like(flat, np.nan)
@@ -198,10 +208,14 @@ def push_and_flight_derivatives(q: np.ndarray, time: np.ndarray, cutoff: float |
     the filter and only the clip's end is an edge. So q and its rates may step at ``first_flight`` (as the
     forces do). On the synthetic take-off (seeds 0-2, 18 jumps) the hip flexion moment in the air came 1.32 ->
     1.13 N·m/kg RMS off the truth, the knee 0.33 -> 0.29, the pelvis residual moment in the air 74 -> 65 N·m,
-    the push's figures unchanged. ``first_flight`` None: ``derivatives`` over the whole clip."""
+    the push's figures unchanged. The push is padded ``edges="odd-long"``: with scipy's 9 samples the filter's
+    start-up transient reached into the push's first and last frames. Same 18 jumps: joint moments on the table
+    0.34 -> 0.30 N·m/kg RMS (lower on every jump), activations 0.078 -> 0.074, joint angles 2.58 -> 2.55 deg, the
+    centre of pressure 27.1 -> 26.1 mm, the GRF within 0.05 % BW (seen on seed 0; seeds 1 and 2 held out).
+    ``first_flight`` None: ``derivatives`` over the whole clip with the default padding."""
     if first_flight is None:
         return derivatives(q, time, cutoff, order)
-    split = derivatives(q, time, cutoff, order, breaks=(first_flight,))
+    split = derivatives(q, time, cutoff, order, breaks=(first_flight,), ends="odd-long")
     whole = derivatives(q, time, cutoff, order)
     for piece, over_all in zip(split, whole):
         piece[first_flight:] = over_all[first_flight:]
