@@ -4,9 +4,9 @@ the synthetic truth's, per demo jump.
 Each ski is taken as a uniform rod (``--ski-mass-kg`` per ski, ``--ski-length-m``) fixed to its foot along the
 heel->toe line. Turning it with the foot needs, about its centre, tau = I alpha + omega x I omega (N·m, table
 frame; I = m L^2/12 across the rod, none along it). The benchmark prints, on the table and in the flight, the RMS
-of |tau| from the truth's foot motion (q, qd, qdd of the scaled model), from the pipeline's (the jump's
-coordinates, differentiated as the pipeline does: quintic splines, the push and the flight apart), and of their
-difference. A difference as large as the torque itself means the keypoints cannot carry that inertia.
+of |tau| from the truth's foot motion (q, qd, qdd of the scaled model), from the pipeline's (the jump's low-passed
+coordinates, re-differentiated by quintic splines through them, the push and the flight apart, since they step a
+little at release), and of their difference. A difference as large as the torque itself means the keypoints cannot carry that inertia.
 
     python benchmarks/bench_ski_inertia.py [--demo DIR] [--ski-mass-kg 2.5] [--ski-length-m 2.45]
         (DIR: a ``takeoff demo --out DIR`` folder; default: run the demo)
